@@ -1,0 +1,3 @@
+from hilo_cli.cli import main
+
+main()

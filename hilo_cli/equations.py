@@ -1,0 +1,376 @@
+"""The equation language: a tokenizer and a recursive-descent parser from strings to a small AST.
+
+Nothing here evaluates anything; ``symbolic.py`` turns the AST into CasADi expressions. Every node keeps the
+character offset where it starts, so an error can point at the column inside the user's string.
+
+Grammar (lowest precedence first)::
+
+    program    := statement ((NEWLINE | ';') statement)*
+    statement  := expr ['=' expr]
+    comparison := sum (('<=' | '>=' | '<' | '>' | '==') sum)*
+    sum        := product (('+' | '-') product)*
+    product    := unary (('*' | '/') unary)*
+    unary      := ('-' | '+') unary | power
+    power      := postfix (('^' | '**') unary)?          (right-associative; -x^2 is -(x^2))
+    postfix    := atom ('(' args ')')*
+    atom       := NUMBER | NAME | '(' expr ')'
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+FUNCTIONS: dict[str, tuple[int, int | None]] = {
+    # name: (min arity, max arity); None means any number >= min
+    "sin": (1, 1), "cos": (1, 1), "tan": (1, 1),
+    "asin": (1, 1), "arcsin": (1, 1), "acos": (1, 1), "arccos": (1, 1),
+    "atan": (1, 1), "arctan": (1, 1), "atan2": (2, 2), "arctan2": (2, 2),
+    "sinh": (1, 1), "cosh": (1, 1), "tanh": (1, 1),
+    "exp": (1, 1), "log": (1, 1), "ln": (1, 1), "log10": (1, 1), "sqrt": (1, 1), "abs": (1, 1),
+    "min": (2, None), "max": (2, None), "sign": (1, 1), "if_else": (3, 3),
+}
+CONSTANTS = {"pi": 3.141592653589793, "e": 2.718281828459045}
+TIME = "t"
+RESERVED = set(FUNCTIONS) | set(CONSTANTS) | {TIME, "k"}
+
+
+class ParseError(Exception):
+    """An error at a character offset inside an equation string."""
+
+    def __init__(self, message: str, offset: int, hint: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.offset = offset
+        self.hint = hint
+
+
+# ---------------------------------------------------------------- AST
+@dataclass
+class Node:
+    offset: int
+
+
+@dataclass
+class Num(Node):
+    value: float
+
+
+@dataclass
+class Name(Node):
+    name: str
+
+
+@dataclass
+class Call(Node):
+    func: str
+    args: list
+
+
+@dataclass
+class Unary(Node):
+    op: str
+    operand: Node
+
+
+@dataclass
+class Binary(Node):
+    op: str  # + - * / ^
+    left: Node
+    right: Node
+
+
+@dataclass
+class Compare(Node):
+    ops: list  # '<=', '>=', '<', '>', '=='
+    operands: list
+
+
+@dataclass
+class Statement:
+    """One line of an equations block, classified by its left-hand side."""
+
+    kind: str  # 'ode' (dx/dt = ...), 'update' (x(k+1) = ...), 'alg' (0 = ...), 'def' (name = ...)
+    target: str | None
+    rhs: Node
+    offset: int  # where the statement starts
+    target_offset: int = 0
+    lhs: Node | None = None  # for 'alg' with a non-zero left side: lhs - rhs = 0
+
+
+def names_in(node: Node, out: list | None = None) -> list:
+    """All Name nodes in an expression, in order."""
+    out = [] if out is None else out
+    if isinstance(node, Name):
+        out.append(node)
+    elif isinstance(node, Call):
+        for a in node.args:
+            names_in(a, out)
+    elif isinstance(node, Unary):
+        names_in(node.operand, out)
+    elif isinstance(node, Binary):
+        names_in(node.left, out)
+        names_in(node.right, out)
+    elif isinstance(node, Compare):
+        for a in node.operands:
+            names_in(a, out)
+    return out
+
+
+# ---------------------------------------------------------------- tokenizer
+@dataclass
+class Token:
+    kind: str  # NUM NAME OP NEWLINE END
+    text: str
+    offset: int
+    value: float = 0.0
+
+
+_TOKEN = re.compile(r"""
+    (?P<ws>[ \t\r]+)
+  | (?P<comment>\#[^\n]*)
+  | (?P<newline>\n)
+  | (?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)
+  | (?P<name>[A-Za-z_][A-Za-z0-9_]*)
+  | (?P<op>\*\*|<=|>=|==|!=|[-+*/^(),;=<>\[\]])
+""", re.VERBOSE)
+
+
+def tokenize(text: str) -> list[Token]:
+    tokens: list[Token] = []
+    depth = 0
+    pos = 0
+    while pos < len(text):
+        m = _TOKEN.match(text, pos)
+        if not m:
+            ch = text[pos]
+            raise ParseError(f"unexpected character {ch!r}", pos,
+                             hint="equations use names, numbers, + - * / ^ ( ) , and comparisons")
+        kind = m.lastgroup
+        s = m.group()
+        if kind == "num":
+            if m.end() < len(text) and (text[m.end()].isalpha() or text[m.end()] == "_"):
+                raise ParseError(f"a number cannot run into a name: '{text[pos:m.end() + 1]}'", pos,
+                                 hint="write a multiplication explicitly, e.g. 2*x")
+            tokens.append(Token("NUM", s, pos, float(s)))
+        elif kind == "name":
+            tokens.append(Token("NAME", s, pos))
+        elif kind == "op":
+            if s in "([":
+                depth += 1
+            elif s in ")]":
+                depth = max(0, depth - 1)
+            if s == "!=":
+                raise ParseError("'!=' is not an equation or constraint", pos)
+            if s == ";":
+                tokens.append(Token("NEWLINE", s, pos))
+            else:
+                tokens.append(Token("OP", "^" if s == "**" else s, pos))
+        elif kind == "newline" and depth == 0:
+            tokens.append(Token("NEWLINE", s, pos))
+        pos = m.end()
+    tokens.append(Token("END", "", len(text)))
+    return tokens
+
+
+# ---------------------------------------------------------------- parser
+class _Parser:
+    def __init__(self, text: str):
+        self.text = text
+        self.tokens = tokenize(text)
+        self.i = 0
+
+    @property
+    def tok(self) -> Token:
+        return self.tokens[self.i]
+
+    def next(self) -> Token:
+        t = self.tokens[self.i]
+        self.i += 1
+        return t
+
+    def accept(self, op: str) -> Token | None:
+        if self.tok.kind == "OP" and self.tok.text == op:
+            return self.next()
+        return None
+
+    def expect(self, op: str, what: str) -> Token:
+        t = self.accept(op)
+        if t is None:
+            raise ParseError(f"expected '{op}' {what}, found {self.describe(self.tok)}", self.tok.offset)
+        return t
+
+    @staticmethod
+    def describe(t: Token) -> str:
+        if t.kind == "END":
+            return "the end of the expression"
+        if t.kind == "NEWLINE":
+            return "the end of the line"
+        return f"'{t.text}'"
+
+    def at_statement_end(self) -> bool:
+        return self.tok.kind in ("NEWLINE", "END")
+
+    # expressions
+    def expr(self) -> Node:
+        return self.comparison()
+
+    def comparison(self) -> Node:
+        first = self.sum()
+        ops, operands = [], [first]
+        while self.tok.kind == "OP" and self.tok.text in ("<=", ">=", "<", ">", "=="):
+            ops.append(self.next().text)
+            operands.append(self.sum())
+        if not ops:
+            return first
+        return Compare(first.offset, ops, operands)
+
+    def sum(self) -> Node:
+        node = self.product()
+        while self.tok.kind == "OP" and self.tok.text in "+-":
+            op = self.next().text
+            node = Binary(node.offset, op, node, self.product())
+        return node
+
+    def product(self) -> Node:
+        node = self.unary()
+        while self.tok.kind == "OP" and self.tok.text in "*/":
+            op = self.next().text
+            node = Binary(node.offset, op, node, self.unary())
+        return node
+
+    def unary(self) -> Node:
+        if self.tok.kind == "OP" and self.tok.text in "+-":
+            t = self.next()
+            return Unary(t.offset, t.text, self.unary())
+        return self.power()
+
+    def power(self) -> Node:
+        base = self.postfix()
+        if self.accept("^"):
+            return Binary(base.offset, "^", base, self.unary())
+        return base
+
+    def postfix(self) -> Node:
+        node = self.atom()
+        while self.tok.kind == "OP" and self.tok.text == "(":
+            if not isinstance(node, Name):
+                raise ParseError("only a function or a variable name can be followed by '('",
+                                 self.tok.offset, hint="write a multiplication explicitly, e.g. (a)*(b)")
+            open_tok = self.next()
+            args = []
+            if not self.accept(")"):
+                while True:
+                    args.append(self.expr())
+                    if self.accept(")"):
+                        break
+                    if not self.accept(","):
+                        raise ParseError(f"expected ',' or ')' in the call of '{node.name}', found "
+                                         f"{self.describe(self.tok)}", self.tok.offset)
+            node = Call(node.offset, node.name, args)
+            node.paren = open_tok.offset  # type: ignore[attr-defined]
+        return node
+
+    def atom(self) -> Node:
+        t = self.tok
+        if t.kind == "NUM":
+            self.next()
+            return Num(t.offset, t.value)
+        if t.kind == "NAME":
+            self.next()
+            return Name(t.offset, t.text)
+        if t.kind == "OP" and t.text == "(":
+            self.next()
+            inner = self.expr()
+            if not self.accept(")"):
+                raise ParseError(f"expected ')' to close the '(' at column {t.offset + 1}, found "
+                                 f"{self.describe(self.tok)}", self.tok.offset)
+            return inner
+        if t.kind in ("END", "NEWLINE"):
+            raise ParseError("the expression ends too early: a value is missing", t.offset)
+        raise ParseError(f"expected a number, a name or '(', found '{t.text}'", t.offset)
+
+    def finish(self) -> None:
+        if not self.at_statement_end():
+            t = self.tok
+            raise ParseError(f"unexpected {self.describe(t)} after a complete expression", t.offset,
+                             hint="an operator may be missing")
+
+
+def parse_expression(text: str) -> Node:
+    """Parse one expression (a cost, a constraint, a reference, an output)."""
+    p = _Parser(text)
+    while p.tok.kind == "NEWLINE":
+        p.next()
+    if p.tok.kind == "END":
+        raise ParseError("the expression is empty", 0)
+    node = p.expr()
+    while p.tok.kind == "NEWLINE":
+        p.next()
+        if p.tok.kind != "END":
+            raise ParseError("only one expression is expected here", p.tok.offset)
+    p.finish()
+    if p.tok.kind != "END":
+        raise ParseError("only one expression is expected here", p.tok.offset)
+    return node
+
+
+_DERIV = re.compile(r"^d([A-Za-z_][A-Za-z0-9_]*)$")
+
+
+def _classify(lhs: Node, rhs: Node, offset: int) -> Statement:
+    if isinstance(lhs, Binary) and lhs.op == "/" and isinstance(lhs.left, Name) \
+            and isinstance(lhs.right, Name) and lhs.right.name == "dt":
+        m = _DERIV.match(lhs.left.name)
+        if m:
+            return Statement("ode", m.group(1), rhs, offset, lhs.left.offset + 1)
+    if isinstance(lhs, Call) and len(lhs.args) == 1:
+        a = lhs.args[0]
+        if isinstance(a, Binary) and a.op == "+" and isinstance(a.left, Name) and a.left.name == "k" \
+                and isinstance(a.right, Num) and a.right.value == 1:
+            return Statement("update", lhs.func, rhs, offset, lhs.offset)
+        if isinstance(a, Name) and a.name in ("t", "k"):
+            return Statement("def", lhs.func, rhs, offset, lhs.offset)
+    if isinstance(lhs, Name):
+        return Statement("def", lhs.name, rhs, offset, lhs.offset)
+    if isinstance(lhs, Num) and lhs.value == 0:
+        return Statement("alg", None, rhs, offset, lhs.offset)
+    raise ParseError("the left side must be 'dx/dt', 'x(k+1)', '0' or a name", lhs.offset,
+                     hint="write e.g. 'dv/dt = a', 'x(k+1) = x + u', '0 = z - x^2' or 'beta = ...'")
+
+
+def parse_program(text: str) -> list[Statement]:
+    """Parse an equations block: one statement per line (or separated by ';'), '#' starts a comment."""
+    p = _Parser(text)
+    out: list[Statement] = []
+    while True:
+        while p.tok.kind == "NEWLINE":
+            p.next()
+        if p.tok.kind == "END":
+            return out
+        start = p.tok.offset
+        lhs = p.expr()
+        if isinstance(lhs, Compare):
+            raise ParseError("a comparison is not an equation; constraints belong under 'constraints'",
+                             lhs.offset)
+        if not p.accept("="):
+            if p.at_statement_end():
+                raise ParseError("an equation needs '='", p.tok.offset, hint="write e.g. 'dv/dt = a'")
+            p.finish()
+        rhs = p.expr()
+        if isinstance(rhs, Compare):
+            raise ParseError("a comparison is not an equation", rhs.offset)
+        if p.tok.kind == "OP" and p.tok.text == "=":
+            raise ParseError("only one '=' per equation", p.tok.offset)
+        p.finish()
+        out.append(_classify(lhs, rhs, start))
+
+
+@dataclass
+class Program:
+    """A parsed equations block with definitions sorted so that each comes after what it uses."""
+
+    statements: list[Statement] = field(default_factory=list)
+
+    def definitions(self) -> list[Statement]:
+        return [s for s in self.statements if s.kind == "def"]

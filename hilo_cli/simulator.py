@@ -1,0 +1,81 @@
+"""Simulation of a model over sampling intervals: CasADi's cvodes/idas, or the model's discretization."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from hilo_cli.discretization import step_function
+from hilo_cli.dynamics import DynamicModel
+
+
+class Plant:
+    """Steps a model over one sampling interval with constant inputs: x(t0 + dt) from x(t0)."""
+
+    def __init__(self, model: DynamicModel, integrator: str = "auto", abstol: float = 1e-10,
+                 reltol: float = 1e-10, p_values: np.ndarray | None = None, disc=None):
+        self.model = model
+        self.p = model.p_values if p_values is None else np.asarray(p_values, dtype=float)
+        if integrator == "auto":
+            integrator = "discretization" if model.time == "discrete" else ("idas" if model.nz else "cvodes")
+        if model.time == "discrete" and integrator != "discretization":
+            raise ValueError("a discrete-time model is simulated by its own update")
+        if integrator == "cvodes" and model.nz:
+            raise ValueError("cvodes integrates ODEs; use idas for a model with algebraic variables")
+        self.integrator = integrator
+        self.z = model.z0.copy()
+        self.h = ca.Function("h", [model.t, model.x, model.z, model.u, model.p], [model.h])
+        if integrator == "discretization":
+            self._F = step_function(model, disc)
+        else:
+            self._F = self._sundials(integrator, abstol, reltol)
+
+    def _sundials(self, name: str, abstol: float, reltol: float) -> ca.Function:
+        m = self.model
+        t0 = ca.SX.sym("t0")
+        tau = ca.SX.sym("tau")
+        # the integrator runs on tau in [0, dt]; absolute time t = t0 + tau enters as a parameter
+        ode = ca.substitute(m.f, m.t, t0 + tau)
+        dae = {"x": m.x, "p": ca.vertcat(m.p, t0), "u": m.u, "t": tau, "ode": ode}
+        if m.nz:
+            dae["z"] = m.z
+            dae["alg"] = ca.substitute(m.g, m.t, t0 + tau)
+        opts = {"abstol": abstol, "reltol": reltol, "max_num_steps": 100000}
+        intg = ca.integrator("plant", name, dae, 0.0, m.dt, opts)
+        x, zg, u, p = ca.MX.sym("x", m.nx), ca.MX.sym("zg", m.nz), ca.MX.sym("u", m.nu), ca.MX.sym("p", m.np_)
+        t = ca.MX.sym("t0")
+        r = intg(x0=x, z0=zg, u=u, p=ca.vertcat(p, t))
+        return ca.Function("F", [x, zg, u, p, t], [r["xf"], r["zf"]], ["x", "z", "u", "p", "t0"], ["xf", "zf"])
+
+    def consistent_z(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        """Algebraic variables consistent with x and u at time t (Newton from the last value)."""
+        m = self.model
+        if not m.nz:
+            return np.zeros(0)
+        g = ca.Function("g", [m.z, ca.vertcat(m.t, m.x, m.u, m.p)], [m.g])
+        rf = ca.rootfinder("z0", "newton", g, {"abstol": 1e-12})
+        self.z = np.array(rf(self.z, np.concatenate([[t], x, u, self.p]))).ravel()
+        return self.z
+
+    def step(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        xf, zf = self._F(x, self.z, u, self.p, t)
+        self.z = np.array(zf).ravel()
+        return np.array(xf).ravel()
+
+    def output(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        return np.array(self.h(t, x, self.z, u, self.p)).ravel()
+
+
+def simulate(model: DynamicModel, u_seq: np.ndarray, x0: np.ndarray | None = None, t0: float = 0.0,
+             **plant_opts) -> np.ndarray:
+    """States at t0, t0 + dt, ... for the inputs u_seq (steps x nu); returns (steps + 1) x nx."""
+    plant = Plant(model, **plant_opts)
+    x = model.x0.copy() if x0 is None else np.asarray(x0, dtype=float)
+    u_seq = np.asarray(u_seq, dtype=float).reshape(len(u_seq), model.nu)
+    if model.nz:
+        plant.consistent_z(x, u_seq[0], t0)
+    out = [x]
+    for k, u in enumerate(u_seq):
+        x = plant.step(x, u, t0 + k * model.dt)
+        out.append(x)
+    return np.array(out)

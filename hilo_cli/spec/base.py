@@ -1,0 +1,143 @@
+"""Shared pieces of the spec models: the strict base class and value types with clear errors."""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Annotated, Any
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, WithJsonSchema
+from pydantic_core import PydanticCustomError
+
+NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
+_NAME = re.compile(NAME_PATTERN)
+
+
+class Strict(BaseModel):
+    """Unknown keys are errors, types are not coerced (a string is never read as a number), no NaN."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=False,
+                              validate_default=False)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _finite(v: Any, what: str) -> float:
+    if not _is_number(v):
+        raise PydanticCustomError("number", "expected a number{what}, got {got}",
+                                  {"what": what, "got": repr(v)})
+    if not math.isfinite(v):
+        raise PydanticCustomError("finite", "expected a finite number{what}, got {got}",
+                                  {"what": what, "got": repr(v)})
+    return float(v)
+
+
+_MATRIX_FUNC = re.compile(r"^\s*(diag|eye|zeros)\s*\((.*)\)\s*$")
+
+
+def check_matrix(v: Any) -> Any:
+    """A matrix is a number, a list (a vector, or a diagonal for weights), a list of rows, a string
+    'diag(1, 2)', 'eye(3)', 'zeros(2, 3)', or {file: name.csv}. Shapes are checked by the builders."""
+    if _is_number(v):
+        return _finite(v, "")
+    if isinstance(v, str):
+        m = _MATRIX_FUNC.match(v)
+        if not m:
+            raise PydanticCustomError("matrix", "expected a matrix, got the string {got}; write a list of rows, "
+                                      "'diag(...)', 'eye(n)', 'zeros(n, m)' or {{file: name.csv}}", {"got": repr(v)})
+        try:
+            args = [float(a) for a in m.group(2).split(",")] if m.group(2).strip() else []
+        except ValueError:
+            raise PydanticCustomError("matrix", "the arguments of {got} must be numbers", {"got": repr(v)}) from None
+        if not args or not all(math.isfinite(a) for a in args):
+            raise PydanticCustomError("matrix", "{got} needs finite numeric arguments", {"got": repr(v)})
+        if m.group(1) in ("eye", "zeros") and not all(a.is_integer() and a >= 0 for a in args):
+            raise PydanticCustomError("matrix", "{got} needs whole-number sizes", {"got": repr(v)})
+        return v
+    if isinstance(v, dict):
+        if set(v) != {"file"} or not isinstance(v["file"], str):
+            raise PydanticCustomError("matrix", "a matrix from a file is written {{file: name.csv}}, got {got}",
+                                      {"got": repr(v)})
+        return v
+    if isinstance(v, list):
+        if not v:
+            raise PydanticCustomError("matrix", "a matrix may not be empty", {})
+        if all(_is_number(x) for x in v):
+            return [_finite(x, " in the matrix") for x in v]
+        if all(isinstance(r, list) for r in v):
+            rows = [[_finite(x, " in the matrix") for x in r] for r in v]
+            widths = {len(r) for r in rows}
+            if len(widths) != 1 or 0 in widths:
+                raise PydanticCustomError("matrix", "the rows of a matrix must all have the same, non-zero "
+                                          "length; got lengths {lens}", {"lens": [len(r) for r in rows]})
+            return rows
+        raise PydanticCustomError("matrix", "expected a list of numbers or a list of rows, got {got}",
+                                  {"got": repr(v)})
+    raise PydanticCustomError("matrix", "expected a matrix, got {got}", {"got": repr(v)})
+
+
+MATRIX_SCHEMA = {
+    "description": "A number, a list (vector or diagonal), a list of rows, 'diag(...)', 'eye(n)', "
+                   "'zeros(n, m)', or {file: name.csv} (relative to the spec's folder).",
+    "anyOf": [
+        {"type": "number"},
+        {"type": "array", "items": {"type": "number"}},
+        {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+        {"type": "string", "pattern": r"^\s*(diag|eye|zeros)\s*\(.*\)\s*$"},
+        {"type": "object", "properties": {"file": {"type": "string"}}, "required": ["file"],
+         "additionalProperties": False},
+    ],
+}
+
+Matrix = Annotated[Any, BeforeValidator(check_matrix), WithJsonSchema(MATRIX_SCHEMA)]
+
+
+def check_expr_or_number(v: Any) -> Any:
+    if _is_number(v):
+        return _finite(v, "")
+    if isinstance(v, str):
+        if not v.strip():
+            raise PydanticCustomError("expr", "expected a number or an expression, got an empty string", {})
+        return v
+    raise PydanticCustomError("expr", "expected a number or an expression string, got {got}", {"got": repr(v)})
+
+
+def check_refs(v: Any) -> Any:
+    if isinstance(v, list):
+        if not v:
+            raise PydanticCustomError("expr", "the list of references is empty", {})
+        return [check_expr_or_number(x) for x in v]
+    return check_expr_or_number(v)
+
+
+EXPR_OR_NUMBER_SCHEMA = {"anyOf": [{"type": "number"}, {"type": "string"}]}
+ExprOrNumber = Annotated[Any, BeforeValidator(check_expr_or_number), WithJsonSchema(EXPR_OR_NUMBER_SCHEMA)]
+Refs = Annotated[Any, BeforeValidator(check_refs), WithJsonSchema(
+    {"anyOf": [EXPR_OR_NUMBER_SCHEMA, {"type": "array", "items": EXPR_OR_NUMBER_SCHEMA}]})]
+
+
+def check_name(v: Any) -> str:
+    if not isinstance(v, str) or not _NAME.match(v):
+        raise PydanticCustomError("name", "expected a name (letters, digits and _, not starting with a digit), "
+                                  "got {got}", {"got": repr(v)})
+    return v
+
+
+def none_to_empty(v: Any) -> Any:
+    """`px:` with nothing after it means the same as `px: {}`."""
+    return {} if v is None else v
+
+
+def check_equations(v: Any) -> Any:
+    if isinstance(v, str):
+        return v
+    if isinstance(v, list) and all(isinstance(x, str) for x in v):
+        return v
+    raise PydanticCustomError("equations", "equations are a block of text or a list of strings, got {got}",
+                              {"got": repr(v)})
+
+
+Equations = Annotated[Any, BeforeValidator(check_equations), WithJsonSchema(
+    {"anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}}]})]

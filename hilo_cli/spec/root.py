@@ -1,0 +1,142 @@
+"""The whole spec, and turning pydantic's validation errors into located, friendly SpecErrors."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, ValidationError
+
+from hilo_cli import FORMAT_VERSION
+from hilo_cli.errors import Location, SpecError, SpecErrors, suggest
+from hilo_cli.loader import SourceMap
+from hilo_cli.spec.control import NMPC
+from hilo_cli.spec.base import Strict
+from hilo_cli.spec.model import Model
+
+
+class Simulation(Strict):
+    """The closed loop run by `hilo run`."""
+
+    steps: int = Field(100, ge=1, le=10_000_000, description="Number of closed-loop steps of model.dt. "
+                                                            "Default: 100.")
+    integrator: Literal["auto", "cvodes", "idas", "discretization"] = Field(
+        "auto", description="How the plant is simulated: cvodes (ODE), idas (DAE), or the model's own "
+                            "discretization. auto: cvodes for ODEs, idas for DAEs, the update itself for discrete "
+                            "models. Default: auto.")
+    abstol: float = Field(1e-10, gt=0, description="Absolute tolerance of cvodes/idas. Default: 1e-10.")
+    reltol: float = Field(1e-10, gt=0, description="Relative tolerance of cvodes/idas. Default: 1e-10.")
+    parameters: dict[str, float] = Field(default_factory=dict, description="Parameter values of the plant "
+                                         "where they differ from the model's (plant-model mismatch). Default: none.")
+    on_solver_failure: Literal["stop", "continue"] = Field(
+        "stop", description="stop: end the run at the first failed solve (results are kept and marked failed); "
+                            "continue: apply the solver's last iterate and go on. Default: stop.")
+
+
+class Spec(Strict):
+    """A hilo problem: one model, an optional controller and a closed-loop simulation."""
+
+    hilo: Literal[1] = Field(description="Format version of the spec. Must be 1.")
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$", max_length=100,
+                      description="Problem name; results go to results/<name>/.")
+    description: str = Field("", description="Free text. Default: empty.")
+    model: Model = Field(description="The dynamic model.")
+    controller: NMPC | None = Field(None, description="The controller. Default: none (open-loop simulation with "
+                                                      "zero inputs).")
+    simulation: Simulation = Field(default_factory=Simulation, description="Closed-loop settings.")
+
+
+_TYPE_WORDS = {
+    "float_type": "a number", "float_parsing": "a number", "int_type": "an integer", "int_parsing": "an integer",
+    "int_from_float": "an integer", "string_type": "a string", "bool_type": "true or false",
+    "dict_type": "a mapping (key: value)", "list_type": "a list", "model_type": "a mapping (key: value)",
+    "model_attributes_type": "a mapping (key: value)", "finite_number": "a finite number",
+}
+
+
+def _fields_at(model: type[BaseModel], loc: tuple) -> list[str]:
+    """The field names allowed at ``loc`` inside ``model`` (for 'did you mean')."""
+    cur: Any = model
+    for part in loc:
+        if isinstance(cur, type) and issubclass(cur, BaseModel):
+            if isinstance(part, str) and part in cur.model_fields:
+                cur = cur.model_fields[part].annotation
+                cur = _unwrap(cur)
+                continue
+            return []
+        args = getattr(cur, "__args__", ())
+        if args:  # dict[str, X] or list[X]
+            cur = _unwrap(args[-1])
+            continue
+        return []
+    if isinstance(cur, type) and issubclass(cur, BaseModel):
+        return list(cur.model_fields)
+    return []
+
+
+def _unwrap(tp: Any) -> Any:
+    import typing
+
+    while True:
+        origin = typing.get_origin(tp)
+        if origin is typing.Annotated:
+            tp = typing.get_args(tp)[0]
+            continue
+        if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+            inner = [a for a in typing.get_args(tp) if a is not type(None)]
+            if len(inner) == 1:
+                tp = inner[0]
+                continue
+        return tp
+
+
+def _dotted(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _one(err: dict, smap: SourceMap) -> SpecError:
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    typ = err["type"]
+    got = err.get("input")
+    if typ == "extra_forbidden":
+        key = loc[-1]
+        hint = suggest(str(key), _fields_at(Spec, loc[:-1]))
+        return SpecError(f"unknown key '{key}'", smap.locate(loc, key=True), _dotted(loc),
+                         hint=hint or f"allowed here: {', '.join(_fields_at(Spec, loc[:-1])) or 'nothing'}")
+    if typ == "missing":
+        return SpecError(f"missing required key '{loc[-1]}'", smap.locate(loc[:-1]), _dotted(loc[:-1]),
+                         hint=f"add '{loc[-1]}:' here")
+    if typ == "literal_error":
+        expected = err.get("ctx", {}).get("expected", "")
+        return SpecError(f"expected {expected}, got {got!r}", smap.locate(loc), _dotted(loc))
+    if typ in _TYPE_WORDS:
+        shown = repr(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
+                                                                    else "a list")
+        return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), _dotted(loc))
+    if typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "string_pattern_mismatch",
+               "string_too_long"):
+        return SpecError(f"{err['msg'].lower()}, got {got!r}", smap.locate(loc), _dotted(loc))
+    msg = err["msg"]
+    for prefix in ("Value error, ", "Assertion failed, "):
+        msg = msg.removeprefix(prefix)
+    return SpecError(msg, smap.locate(loc), _dotted(loc))
+
+
+def parse_spec(data: Any, smap: SourceMap) -> Spec:
+    """Validate loaded data against the spec models; all errors are SpecErrors with file:line:column."""
+    if not isinstance(data, dict):
+        raise SpecError("a spec is a mapping of sections (hilo, name, model, ...)", smap.locate(()),
+                        hint="start the file with 'hilo: 1'")
+    if "hilo" not in data:
+        raise SpecError("missing the format version", Location(smap.file, 1, 1), hint="start the file with 'hilo: 1'")
+    if data["hilo"] != FORMAT_VERSION or isinstance(data["hilo"], bool):
+        raise SpecError(f"unknown format version {data['hilo']!r}; this hilo reads version {FORMAT_VERSION}",
+                        smap.locate(("hilo",)), "hilo", hint="write 'hilo: 1'")
+    try:
+        return Spec.model_validate(data)
+    except ValidationError as e:
+        errors = [_one(err, smap) for err in e.errors(include_url=False)]
+        errors.sort(key=lambda x: ((x.location.line or 0), (x.location.column or 0)) if x.location else (0, 0))
+        raise (errors[0] if len(errors) == 1 else SpecErrors(errors)) from None
