@@ -14,7 +14,7 @@ import numpy as np
 
 from hilo_cli.equations import RESERVED, TIME, Node, ParseError, Statement, names_in, parse_expression, \
     parse_program
-from hilo_cli.errors import SpecError, suggest
+from hilo_cli.errors import SpecError, dotted, suggest
 from hilo_cli.loader import SourceMap
 from hilo_cli.matrices import model_matrix, to_array
 from hilo_cli.spec.model import Model as ModelSpec
@@ -84,14 +84,7 @@ class DynamicModel:
 
 
 def located(err: ParseError, smap: SourceMap, path: tuple, text: str) -> SpecError:
-    return SpecError(err.message, smap.locate(path, err.offset, text), _dotted(path), hint=err.hint)
-
-
-def _dotted(path: tuple) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
+    return SpecError(err.message, smap.locate(path, err.offset, text), dotted(path), hint=err.hint)
 
 
 def parse_at(text: str, smap: SourceMap, path: tuple) -> Node:
@@ -117,10 +110,10 @@ def _check_declarations(spec: ModelSpec, smap: SourceMap) -> dict:
             path = ("model", section, name)
             if name in RESERVED or name == "dt":
                 raise SpecError(f"'{name}' is reserved (a function, a constant or time) and cannot be "
-                                f"declared", smap.locate(path, key=True), _dotted(path), hint="choose another name")
+                                f"declared", smap.locate(path, key=True), dotted(path), hint="choose another name")
             if name in kinds:
                 raise SpecError(f"'{name}' is already declared under {kinds[name]}", smap.locate(path, key=True),
-                                _dotted(path), hint="each name is declared once")
+                                dotted(path), hint="each name is declared once")
             kinds[name] = section
     for section, allowed in (("x0", "states"), ("z0", "algebraic")):
         for name in getattr(spec, section):
@@ -159,7 +152,7 @@ def _sort_definitions(defs: dict, smap: SourceMap) -> list[str]:
             cyc = chain[chain.index(name):] + [name]
             stmt, path, text = defs[name]
             raise SpecError(f"the definitions form a cycle: {' -> '.join(cyc)}",
-                            smap.locate(path, stmt.target_offset, text), _dotted(path),
+                            smap.locate(path, stmt.target_offset, text), dotted(path),
                             hint="an intermediate may not depend on itself")
         state[name] = 1
         stmt = defs[name][0]
@@ -254,32 +247,32 @@ def _nonlinear(spec, smap, kinds, states, algebraic, env, defs):
         if stmt.kind in ("ode", "update"):
             if stmt.kind != want:
                 form = "dx/dt = ..." if want == "ode" else "x(k+1) = ..."
-                raise SpecError(f"a {spec.time}-time model takes equations '{form}'", where, _dotted(path),
+                raise SpecError(f"a {spec.time}-time model takes equations '{form}'", where, dotted(path),
                                 hint="set model.time to match, or rewrite the equation")
             if kinds.get(stmt.target) != "states":
                 hint = suggest(stmt.target, states)
-                raise SpecError(f"'{stmt.target}' is not a declared state", where, _dotted(path),
+                raise SpecError(f"'{stmt.target}' is not a declared state", where, dotted(path),
                                 hint=hint or "declare it under model.states")
             if stmt.target in rhs_of:
-                raise SpecError(f"state '{stmt.target}' has a second equation", where, _dotted(path),
+                raise SpecError(f"state '{stmt.target}' has a second equation", where, dotted(path),
                                 hint="each state has exactly one")
             rhs_of[stmt.target] = (stmt, path, text)
         elif stmt.kind == "alg":
             if spec.time == "discrete":
                 raise SpecError("'0 = ...' equations need a continuous-time model with algebraic variables",
-                                where, _dotted(path))
+                                where, dotted(path))
             algs.append((stmt, path, text))
         else:
             name = stmt.target
             if name in kinds:
                 raise SpecError(f"'{name}' is declared under {kinds[name]}; a definition needs a new name",
-                                where, _dotted(path),
+                                where, dotted(path),
                                 hint="an equation for a state is written 'd" + name + "/dt = ...'"
                                 if kinds[name] == "states" else None)
             if name in RESERVED or name == "dt":
-                raise SpecError(f"'{name}' is reserved and cannot be defined", where, _dotted(path))
+                raise SpecError(f"'{name}' is reserved and cannot be defined", where, dotted(path))
             if name in def_stmts:
-                raise SpecError(f"'{name}' is defined twice", where, _dotted(path))
+                raise SpecError(f"'{name}' is defined twice", where, dotted(path))
             def_stmts[name] = (stmt, path, text)
     missing = [s for s in states if s not in rhs_of]
     if missing:

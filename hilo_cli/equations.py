@@ -32,7 +32,7 @@ FUNCTIONS: dict[str, tuple[int, int | None]] = {
 }
 CONSTANTS = {"pi": 3.141592653589793, "e": 2.718281828459045}
 TIME = "t"
-RESERVED = set(FUNCTIONS) | set(CONSTANTS) | {TIME, "k"}
+RESERVED = set(FUNCTIONS) | set(CONSTANTS) | {TIME}
 
 
 class ParseError(Exception):

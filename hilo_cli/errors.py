@@ -62,6 +62,14 @@ class SolverFailure(Exception):
     """A numerical solver failed in a way the spec says should stop the run."""
 
 
+def dotted(path) -> str:
+    """('model', 'inputs', 'a', 'max') -> 'model.inputs.a.max'; list indices as [i]."""
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
 def suggest(name: str, candidates) -> str | None:
     """A 'did you mean' hint for a misspelled name, or None."""
     import difflib

@@ -163,7 +163,8 @@ class _Builder:
                     raise self._bad_tag(node)
                 out: dict[str, Any] = {}
                 for knode, vnode in node.value:
-                    if knode.tag == "tag:yaml.org,2002:merge":
+                    if knode.tag == "tag:yaml.org,2002:merge" or (isinstance(knode, ScalarNode)
+                                                                   and knode.style is None and knode.value == "<<"):
                         raise _err("merge keys ('<<') are not supported", knode.start_mark, self.smap.file,
                                    hint="write the keys out, or use an alias for a whole value")
                     if not isinstance(knode, ScalarNode):

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from hilo_cli.errors import SpecError
+from hilo_cli.errors import SpecError, dotted
 from hilo_cli.loader import SourceMap
 
 _FUNC = re.compile(r"^\s*(diag|eye|zeros)\s*\((.*)\)\s*$")
@@ -17,19 +17,20 @@ _FUNC = re.compile(r"^\s*(diag|eye|zeros)\s*\((.*)\)\s*$")
 def safe_path(name: str, base_dir: Path, smap: SourceMap, path: tuple, allow_outside: bool = False) -> Path:
     """Resolve a data path relative to the spec's folder; it may not leave that folder."""
     loc = smap.locate(path)
+    where = dotted(path)
     p = Path(name)
     if p.is_absolute() and not allow_outside:
-        raise SpecError(f"'{name}' is an absolute path; data paths are relative to the spec's folder", loc,
+        raise SpecError(f"'{name}' is an absolute path; data paths are relative to the spec's folder", loc, where,
                         hint="put the file next to the spec (or in a folder below it)")
     full = (base_dir / p).resolve()
     if not allow_outside:
         try:
             full.relative_to(base_dir.resolve())
         except ValueError:
-            raise SpecError(f"'{name}' points outside the spec's folder", loc,
+            raise SpecError(f"'{name}' points outside the spec's folder", loc, where,
                             hint="a spec may only read files in its own folder and below") from None
     if not full.is_file():
-        raise SpecError(f"data file '{name}' not found (looked for {full})", loc,
+        raise SpecError(f"data file '{name}' not found (looked for {full})", loc, where,
                         hint="check the name; paths are relative to the spec file")
     return full
 
@@ -67,10 +68,10 @@ def to_array(raw: Any, smap: SourceMap, path: tuple, base_dir: Path) -> np.ndarr
             return np.diag(args)
         if m.group(1) == "eye":
             if len(args) != 1:
-                raise SpecError("eye(n) takes one size", smap.locate(path))
+                raise SpecError("eye(n) takes one size", smap.locate(path), dotted(path))
             return np.eye(int(args[0]))
         if len(args) != 2:
-            raise SpecError("zeros(n, m) takes two sizes", smap.locate(path))
+            raise SpecError("zeros(n, m) takes two sizes", smap.locate(path), dotted(path))
         return np.zeros((int(args[0]), int(args[1])))
     return np.array(raw, dtype=float)
 
@@ -90,7 +91,7 @@ def model_matrix(raw: Any, shape: tuple[int, int], what: str, smap: SourceMap, p
             arr = arr.reshape(1, -1)
     if arr.shape != shape:
         raise SpecError(f"{what} must be {shape[0]}x{shape[1]}, got {arr.shape[0]}x{arr.shape[1]}",
-                        smap.locate(path), hint=_shape_hint(what))
+                        smap.locate(path), dotted(path), hint=_shape_hint(what))
     return arr
 
 
@@ -107,13 +108,13 @@ def weight_matrix(raw: Any, n: int, smap: SourceMap, path: tuple, base_dir: Path
     elif arr.ndim == 1:
         if arr.size != n:
             raise SpecError(f"a diagonal weight over {n} variable{'s' if n > 1 else ''} needs {n} "
-                            f"entr{'ies' if n > 1 else 'y'}, got {arr.size}", smap.locate(path))
+                            f"entr{'ies' if n > 1 else 'y'}, got {arr.size}", smap.locate(path), dotted(path))
         arr = np.diag(arr)
     if arr.shape != (n, n):
-        raise SpecError(f"the weight must be {n}x{n}, got {arr.shape[0]}x{arr.shape[1]}", smap.locate(path))
+        raise SpecError(f"the weight must be {n}x{n}, got {arr.shape[0]}x{arr.shape[1]}", smap.locate(path), dotted(path))
     if not np.allclose(arr, arr.T):
-        raise SpecError("a weight matrix must be symmetric", smap.locate(path))
+        raise SpecError("a weight matrix must be symmetric", smap.locate(path), dotted(path))
     if np.min(np.linalg.eigvalsh(arr)) < -1e-12:
-        raise SpecError("a weight matrix must be positive semidefinite", smap.locate(path),
+        raise SpecError("a weight matrix must be positive semidefinite", smap.locate(path), dotted(path),
                         hint="negative weights reward deviation from the reference")
     return arr

@@ -10,7 +10,7 @@ import numpy as np
 
 from hilo_cli.dynamics import DynamicModel, check_at, parse_at
 from hilo_cli.equations import Compare, Num
-from hilo_cli.errors import SpecError, suggest
+from hilo_cli.errors import SpecError, dotted, suggest
 from hilo_cli.loader import SourceMap
 from hilo_cli.matrices import weight_matrix
 from hilo_cli.symbolic import to_casadi
@@ -56,14 +56,14 @@ def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, ba
     for i, name in enumerate(names):
         if name not in env or name == "t":
             where = path + ((key,) if key == "var" else (key, i))
-            raise SpecError(f"unknown variable '{name}'", smap.locate(where), _dot(where),
+            raise SpecError(f"unknown variable '{name}'", smap.locate(where), dotted(where),
                             hint=suggest(name, [n for n in env if n != "t"]) or
                             "cost terms name states, inputs, algebraic variables, outputs or definitions")
         exprs.append(env[name])
     refs = term.ref if isinstance(term.ref, list) else [term.ref] * len(names)
     if len(refs) != len(names):
         raise SpecError(f"{len(names)} variables but {len(refs)} references", smap.locate(path + ("ref",)),
-                        _dot(path + ("ref",)))
+                        dotted(path + ("ref",)))
     ref_exprs = []
     for i, r in enumerate(refs):
         if isinstance(r, str):
@@ -84,7 +84,7 @@ def _cost(terms, model, env, smap, path, base_dir, terminal: bool):
         expr = _term(term, model, env, smap, path + (i,), base_dir)
         if terminal and model.nu and ca.depends_on(expr, model.u):
             raise SpecError("a terminal cost cannot depend on inputs (there is no input at the end of the horizon)",
-                            smap.locate(path + (i,)), _dot(path + (i,)), hint="move the term to stage_cost")
+                            smap.locate(path + (i,)), dotted(path + (i,)), hint="move the term to stage_cost")
         total = total + expr
     return total
 
@@ -96,7 +96,7 @@ def _constraints(texts, model, env, smap, path, terminal: bool) -> Constraints:
         node = parse_at(text, smap, p)
         if not isinstance(node, Compare):
             raise SpecError("a constraint is a comparison such as 'x <= 1', 'a*v >= -2' or '-1 <= x <= 1'",
-                            smap.locate(p), _dot(p))
+                            smap.locate(p), dotted(p))
         check_at(node, env, smap, p, text)
         vals = [to_casadi(o, env) for o in node.operands]
         for op, a, b, na, nb in zip(node.ops, vals, vals[1:], node.operands, node.operands[1:]):
@@ -110,9 +110,9 @@ def _constraints(texts, model, env, smap, path, terminal: bool) -> Constraints:
             else:
                 g, c = ca.SX(a) - ca.SX(b), 0.0
             if g.is_constant():
-                raise SpecError("this constraint involves no variable", smap.locate(p), _dot(p))
+                raise SpecError("this constraint involves no variable", smap.locate(p), dotted(p))
             if terminal and model.nu and ca.depends_on(g, model.u):
-                raise SpecError("a terminal constraint cannot depend on inputs", smap.locate(p), _dot(p))
+                raise SpecError("a terminal constraint cannot depend on inputs", smap.locate(p), dotted(p))
             rows.append(g)
             lbs.append(c if op in (">=", "==") else -np.inf)
             ubs.append(c if op in ("<=", "==") else np.inf)
@@ -122,13 +122,6 @@ def _constraints(texts, model, env, smap, path, terminal: bool) -> Constraints:
     g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     fn = ca.Function("terminal_g" if terminal else "path_g", args, [g])
     return Constraints(fn, np.array(lbs), np.array(ubs), np.array(uses, dtype=bool), shown)
-
-
-def _dot(path: tuple) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
 
 
 def build_objective(ctrl, model: DynamicModel, smap: SourceMap, base_dir: Path) -> ControlObjective:

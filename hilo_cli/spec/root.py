@@ -7,7 +7,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field, ValidationError
 
 from hilo_cli import FORMAT_VERSION
-from hilo_cli.errors import Location, SpecError, SpecErrors, suggest
+from hilo_cli.errors import Location, SpecError, SpecErrors, dotted, suggest
 from hilo_cli.loader import SourceMap
 from hilo_cli.spec.control import NMPC
 from hilo_cli.spec.base import Strict
@@ -89,13 +89,6 @@ def _unwrap(tp: Any) -> Any:
         return tp
 
 
-def _dotted(loc: tuple) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
 def _one(err: dict, smap: SourceMap) -> SpecError:
     loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
     typ = err["type"]
@@ -103,25 +96,25 @@ def _one(err: dict, smap: SourceMap) -> SpecError:
     if typ == "extra_forbidden":
         key = loc[-1]
         hint = suggest(str(key), _fields_at(Spec, loc[:-1]))
-        return SpecError(f"unknown key '{key}'", smap.locate(loc, key=True), _dotted(loc),
+        return SpecError(f"unknown key '{key}'", smap.locate(loc, key=True), dotted(loc),
                          hint=hint or f"allowed here: {', '.join(_fields_at(Spec, loc[:-1])) or 'nothing'}")
     if typ == "missing":
-        return SpecError(f"missing required key '{loc[-1]}'", smap.locate(loc[:-1]), _dotted(loc[:-1]),
+        return SpecError(f"missing required key '{loc[-1]}'", smap.locate(loc[:-1]), dotted(loc[:-1]),
                          hint=f"add '{loc[-1]}:' here")
     if typ == "literal_error":
         expected = err.get("ctx", {}).get("expected", "")
-        return SpecError(f"expected {expected}, got {got!r}", smap.locate(loc), _dotted(loc))
+        return SpecError(f"expected {expected}, got {got!r}", smap.locate(loc), dotted(loc))
     if typ in _TYPE_WORDS:
         shown = repr(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
                                                                     else "a list")
-        return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), _dotted(loc))
+        return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), dotted(loc))
     if typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "string_pattern_mismatch",
                "string_too_long"):
-        return SpecError(f"{err['msg'].lower()}, got {got!r}", smap.locate(loc), _dotted(loc))
+        return SpecError(f"{err['msg'].lower()}, got {got!r}", smap.locate(loc), dotted(loc))
     msg = err["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
         msg = msg.removeprefix(prefix)
-    return SpecError(msg, smap.locate(loc), _dotted(loc))
+    return SpecError(msg, smap.locate(loc), dotted(loc))
 
 
 def parse_spec(data: Any, smap: SourceMap) -> Spec:

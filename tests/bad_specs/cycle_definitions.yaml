@@ -1,0 +1,11 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {}, v: {}}
+  inputs: {a: {min: -1, max: 1}}
+  equations: |
+    dx/dt = v + c1
+    dv/dt = a
+    c1 = c2 + x
+    c2 = 2*c1

@@ -1,0 +1,8 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {}, v: {}}
+  inputs: {a: {min: -1, max: 1}}
+  equations: 'dx/dt = v'
+  linear: {A: [[1]], B: [[1]]}

@@ -1,0 +1,6 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {max: .nan}}
+  equations: 'dx/dt = -x'

@@ -1,0 +1,2 @@
+- hilo: 1
+- name: bad

@@ -1,0 +1,3 @@
+hilo: 1
+name: bad
+model: !!python/object/apply:os.system ["echo owned"]

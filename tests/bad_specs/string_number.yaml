@@ -1,0 +1,6 @@
+hilo: 1
+name: bad
+model:
+  dt: "0.05"
+  states: {x: {}}
+  equations: 'dx/dt = -x'

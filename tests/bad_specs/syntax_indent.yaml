@@ -1,0 +1,5 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+   states: {x: {}}

@@ -1,0 +1,4 @@
+hilo: 1
+name: bad
+model:
+	dt: 0.1

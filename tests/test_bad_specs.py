@@ -1,0 +1,107 @@
+"""Malformed specs: each gives file:line:column, a message naming the problem, exit code 2, no traceback."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from hilo_cli.cli import app
+
+HERE = Path(__file__).parent / "bad_specs"
+
+# file, line:column the message must name, and a piece of the message
+CASES = [
+    ("alias_bomb.yaml", "3:44", "alias bomb"),
+    ("bad_constraint.yaml", "14:7", "a constraint is a comparison"),
+    ("bad_literal.yaml", "14:15", "simulation.integrator: expected 'auto', 'cvodes', 'idas' or 'discretization', got 'rk5'"),
+    ("bad_weight_shape.yaml", "13:30", "controller.stage_cost[0].weight: a diagonal weight over 2 variables needs 2"),
+    ("cycle_definitions.yaml", "10:5", "cycle: c1 -> c2 -> c1"),
+    ("duplicate_equation.yaml", "10:6", "state 'x' has a second equation"),
+    ("duplicate_key.yaml", "10:3", "duplicate key 'dt' (first at line 4)"),
+    ("empty.yaml", "1:1", "the file is empty"),
+    ("equation_list_item.yaml", "9:24", "expected ')' to close the '('"),
+    ("file_outside.yaml", "9:15", "points outside the spec's folder"),
+    ("json_duplicate.json", "7:5", "duplicate key 'dt'"),
+    ("json_trailing_comma.json", "7:3", "invalid JSON"),
+    ("json_wrong_type.json", "6:27", "model.states.x.max: expected a number, got 'big'"),
+    ("matrix_ragged.yaml", "9:8", "rows of a matrix must all have the same"),
+    ("matrix_wrong_shape.yaml", "9:8", "model.linear.A: A must be 2x2, got 2x3"),
+    ("merge_key.yaml", "6:16", "merge keys ('<<') are not supported"),
+    ("min_above_max.yaml", "6:15", "min (1) is above max (-1)"),
+    ("missing_dt.yaml", "4:3", "missing required key 'dt'"),
+    ("missing_file.yaml", "9:15", "data file 'no_such_matrix.csv' not found"),
+    ("missing_version.yaml", "1:1", "missing the format version"),
+    ("mixed_model.yaml", "4:3", "either 'equations' or 'linear'"),
+    ("nan_value.yaml", "5:21", "expected a finite number, got nan"),
+    ("negative_weight.yaml", "13:30", "positive semidefinite"),
+    ("not_mapping.yaml", "1:1", "a spec is a mapping"),
+    ("number_runs_into_name.yaml", "9:13", "a number cannot run into a name: '2a'"),
+    ("python_tag.yaml", "3:8", "python/object/apply:os.system' is not allowed"),
+    ("recursive_alias.yaml", "3:8", "recursive alias"),
+    ("reserved_name.yaml", "5:12", "'sin' is reserved"),
+    ("state_without_equation.yaml", "7:14", "state v has no equation"),
+    ("string_number.yaml", "4:7", "model.dt: expected a number, got '0.05'"),
+    ("syntax_error_in_equation.yaml", "9:16", "expected a number, a name or '(', found '*'"),
+    ("syntax_indent.yaml", "5:10", "YAML syntax error"),
+    ("syntax_unclosed_flow.yaml", "6:3", "YAML syntax error"),
+    ("tab_indent.yaml", "4:1", "YAML syntax error"),
+    ("terminal_uses_input.yaml", "14:7", "a terminal cost cannot depend on inputs"),
+    ("unknown_controller_type.yaml", "11:9", "controller.type: expected 'nmpc', got 'lmpc'"),
+    ("unknown_cost_var.yaml", "13:13", "unknown variable 'vv' (hint: did you mean 'v'?)"),
+    ("unknown_function.yaml", "8:13", "unknown function 'sinn' (hint: did you mean 'sin'?)"),
+    ("unknown_name_in_equation.yaml", "9:13", "unknown name 'acc'"),
+    ("unknown_nested_key.yaml", "10:3", "model.x00: unknown key 'x00' (hint: did you mean 'x0'?)"),
+    ("unknown_top_key.yaml", "10:1", "unknown key 'controler' (hint: did you mean 'controller'?)"),
+    ("update_in_continuous.yaml", "9:5", "a continuous-time model takes equations 'dx/dt = ...'"),
+    ("wrong_arity.yaml", "8:13", "'atan2' takes 2 arguments, got 1"),
+    ("wrong_type_number.yaml", "7:23", "model.inputs.a.max: expected a number, got 'wide'"),
+    ("wrong_version.yaml", "1:7", "unknown format version 2"),
+    ("x0_unknown_state.yaml", "10:14", "'w' is not one of the model's states"),
+    ("zero_horizon.yaml", "12:12", "controller.horizon: input should be greater than or equal to 1, got 0"),
+]
+
+
+def test_every_file_has_a_case():
+    assert len(CASES) >= 30
+    assert sorted(c[0] for c in CASES) == sorted(p.name for p in HERE.iterdir())
+
+
+@pytest.mark.parametrize("name,where,message", CASES, ids=[c[0] for c in CASES])
+def test_bad_spec(name, where, message):
+    path = HERE / name
+    result = CliRunner().invoke(app, ["validate", str(path)])
+    assert result.exit_code == 2, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    first = result.output.strip().splitlines()[0]
+    assert first.startswith(f"error: {path}:{where}: "), first
+    assert message in result.output
+    assert "Traceback" not in result.output
+
+
+@pytest.mark.parametrize("name", ["python_tag.yaml", "unknown_name_in_equation.yaml", "json_trailing_comma.json",
+                                  "alias_bomb.yaml"])
+def test_bad_spec_in_a_real_process(name):
+    """The installed command: exit code 2, one paragraph on stderr, no traceback, nothing on stdout."""
+    path = HERE / name
+    proc = subprocess.run([sys.executable, "-m", "hilo_cli", "validate", str(path)], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert proc.stderr.startswith(f"error: {path}:")
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_run_refuses_a_bad_spec_and_keeps_earlier_results(tmp_path):
+    good = Path(__file__).parent.parent / "problems" / "double_integrator_discrete.yaml"
+    out = tmp_path / "res"
+    r = CliRunner().invoke(app, ["run", str(good), "--out", str(out), "--quiet", "--no-plots",
+                                 "--set", "simulation.steps=3"])
+    assert r.exit_code == 0, r.output
+    before = (out / "summary.json").read_text()
+    r = CliRunner().invoke(app, ["run", str(HERE / "unknown_name_in_equation.yaml"), "--out", str(out)])
+    assert r.exit_code == 2
+    assert (out / "summary.json").read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]  # no temporary folder left behind
