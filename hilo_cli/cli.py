@@ -182,4 +182,8 @@ def _root(ctx: typer.Context,
 
 
 def main() -> None:
-    app()
+    try:
+        app()
+    except KeyboardInterrupt:
+        typer.echo("interrupted before the first step; nothing was written", err=True)
+        sys.exit(EXIT_INTERRUPTED)

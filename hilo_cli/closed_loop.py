@@ -68,8 +68,42 @@ def _reference_fn(problem: Problem):
     return names, ca.Function("refs", [m.t, m.p], [ca.vertcat(*exprs)])
 
 
+class _StopRequest:
+    """Ctrl-C during a run finishes the step under way and then stops the loop: a solver is never cut off
+    midway (CasADi would report that as a solver failure) and no half-computed input is applied."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = None
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:  # a second Ctrl-C: stop at once
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
 def run_closed_loop(problem: Problem, on_step: Callable[[int, SolveInfo | None], None] | None = None,
                     controller: NMPC | None = None) -> LoopResult:
+    with _StopRequest() as stop:
+        return _run(problem, on_step, controller, stop)
+
+
+def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResult:
     import time
 
     spec, m = problem.spec, problem.model
@@ -116,6 +150,8 @@ def run_closed_loop(problem: Problem, on_step: Callable[[int, SolveInfo | None],
             Z.append(plant.z.copy() if m.nz else np.zeros(0))
             if on_step is not None:
                 on_step(k, info)
+            if stop.requested:
+                raise KeyboardInterrupt
     except KeyboardInterrupt:
         status, message = "interrupted", f"stopped by the user after {len(U)} of {sim.steps} steps"
     n = len(U)

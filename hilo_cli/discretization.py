@@ -78,6 +78,7 @@ class Collocation:
 
     def __init__(self, model: DynamicModel, degree: int, scheme: str, substeps: int, dt: float):
         self.degree, self.scheme, self.substeps = degree, scheme, substeps
+        self.model, self.dt = model, dt
         tau, C, D = collocation_coefficients(degree, scheme)
         nx, nz, d = model.nx, model.nz, degree
         self.nv = substeps * d * (nx + nz)
@@ -131,6 +132,9 @@ class Collocation:
                            {"abstol": 1e-12, "max_iter": 50, "error_on_fail": False})
         Vs = rf(self.guess(x, zg), args)
         _, xf, zf = G(x, Vs, u, p, t0)
+        if self.scheme == "legendre" and self.model.nz:
+            # the end point is no collocation point: make z consistent with x there
+            zf = _z_solver(self.model)(zf, ca.vertcat(t0 + self.dt, xf, u, p))
         return ca.Function("F", [x, zg, u, p, t0], [xf, zf], ["x", "z", "u", "p", "t0"], ["xf", "zf"])
 
     def _nz(self) -> int:

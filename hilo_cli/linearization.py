@@ -68,7 +68,14 @@ def equilibrium(model: DynamicModel, u, x_guess=None, z_guess=None, p=None, t: f
     res = m.f if m.time == "continuous" else m.f - m.x
     w = ca.vertcat(m.x, m.z)
     fn = ca.Function("eq", [w, ca.vertcat(m.t, m.u, m.p)], [ca.vertcat(res, m.g)])
-    rf = ca.rootfinder("equilibrium", "newton", fn, {"abstol": 1e-12, "max_iter": 100, "error_on_fail": False})
+    try:
+        rf = ca.rootfinder("equilibrium", "newton", fn, {"abstol": 1e-12, "max_iter": 100, "error_on_fail": False})
+    except RuntimeError as e:
+        if "singular" not in str(e):
+            raise
+        raise ValueError("no equilibrium can be computed: the Jacobian is structurally singular (some states "
+                         "do not settle, e.g. positions that grow with a speed); give the full point with --at "
+                         "instead") from None
     sol = np.array(rf(np.concatenate([xg, zg]), np.concatenate([[t], np.asarray(u, float), p]))).ravel()
     r = np.array(fn(sol, np.concatenate([[t], np.asarray(u, float), p]))).ravel()
     if not np.all(np.isfinite(sol)) or np.max(np.abs(r), initial=0.0) > 1e-8:

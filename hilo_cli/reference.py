@@ -75,19 +75,22 @@ def markdown_reference() -> str:
         "",
     ]
     for model in _models(Spec):
-        lines += [f"## {model.__name__}", "", (model.__doc__ or "").strip().replace("\n", " "), "",
+        lines += [f"## {model.__name__}", "", " ".join((model.__doc__ or "").split()), "",
                   "| key | type | default | description |", "| --- | --- | --- | --- |"]
         for name, f in model.model_fields.items():
             if f.is_required():
                 default = "required"
             elif f.default_factory is not None:
-                default = "see description"
+                value = f.default_factory()
+                default = "defaults below" if isinstance(value, BaseModel) else f"`{json.dumps(value)}`"
             elif f.default is PydanticUndefined:
                 default = ""
             else:
                 default = f"`{json.dumps(f.default)}`"
             desc = (f.description or "").replace("|", "\\|")
-            lines.append(f"| `{name}` | {_type_name(f.annotation)} | {default} | {desc} |")
+            tp = typing.Annotated[(f.annotation, *f.metadata)] if f.annotation is typing.Any and f.metadata \
+                else f.annotation
+            lines.append(f"| `{name}` | {_type_name(tp)} | {default} | {desc} |")
         lines.append("")
     lines += _language_section()
     return "\n".join(lines).rstrip() + "\n"

@@ -71,11 +71,11 @@ def to_casadi(node: Node, env: Mapping):
     """Build the CasADi expression of ``node``; ``env`` maps every name to an SX/MX/float. Names are
     assumed checked (check_names) already."""
     if isinstance(node, Num):
-        return node.value
+        return ca.SX(node.value)  # never Python floats: 1/0 and (-8)^0.5 must give inf/nan, not exceptions
     if isinstance(node, Name):
         if node.name in env:
             return env[node.name]
-        return CONSTANTS[node.name]
+        return ca.SX(CONSTANTS[node.name])
     if isinstance(node, Call):
         if node.func in env and node.func not in FUNCTIONS:
             return env[node.func]
@@ -112,7 +112,7 @@ def to_casadi(node: Node, env: Mapping):
             return a * b
         if node.op == "/":
             return a / b
-        return _power(a, b)
+        return a ** b
     if isinstance(node, Compare):
         vals = [to_casadi(a, env) for a in node.operands]
         out = None
@@ -121,12 +121,6 @@ def to_casadi(node: Node, env: Mapping):
             out = c if out is None else ca.logic_and(out, c)
         return out
     raise ParseError("unsupported expression", node.offset)
-
-
-def _power(a, b):
-    if isinstance(a, float) and isinstance(b, float):
-        return a ** b if a >= 0 or float(b).is_integer() else float("nan")
-    return a ** b
 
 
 def _compare(op: str, a, b):

@@ -86,7 +86,8 @@ MATRIX_SCHEMA = {
         {"type": "array", "items": {"type": "number"}},
         {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
         {"type": "string", "pattern": r"^\s*(diag|eye|zeros)\s*\(.*\)\s*$"},
-        {"type": "object", "properties": {"file": {"type": "string"}}, "required": ["file"],
+        {"type": "object", "properties": {"file": {"type": "string", "description": "A CSV file of numbers, "
+                                                    "relative to the spec's folder."}}, "required": ["file"],
          "additionalProperties": False},
     ],
 }

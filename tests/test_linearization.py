@@ -1,0 +1,100 @@
+"""Linearization against analytic Jacobians; equilibria against closed forms; ZOH against scipy's expm."""
+
+import json
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from typer.testing import CliRunner
+
+from hilo_cli.cli import app
+from hilo_cli.linearization import equilibrium, expm, linearize, zero_order_hold
+from hilo_cli.problem import load_problem
+from helpers import PROBLEMS
+
+
+def bike_jacobians(v, phi, delta, lr=1.4, lf=1.8):
+    r = lr / (lr + lf)
+    beta = np.arctan(r * np.tan(delta))
+    dbeta = r / np.cos(delta) ** 2 / (1 + (r * np.tan(delta)) ** 2)
+    s, c = np.sin(phi + beta), np.cos(phi + beta)
+    A = np.array([[0, 0, c, -v * s],
+                  [0, 0, s, v * c],
+                  [0, 0, 0, 0],
+                  [0, 0, np.sin(beta) / lr, 0]])
+    B = np.array([[0, -v * s * dbeta],
+                  [0, v * c * dbeta],
+                  [1, 0],
+                  [0, v / lr * np.cos(beta) * dbeta]])
+    return A, B
+
+
+@pytest.mark.parametrize("v,phi,delta", [(2.0, 0.3, 0.1), (0.5, -1.2, -0.4), (3.0, 2.5, 0.0)])
+def test_bike_linearization_equals_analytic_jacobian(v, phi, delta):
+    m = load_problem(PROBLEMS / "bike_setpoint.yaml").model
+    lin = linearize(m, [1.0, -2.0, v, phi], [0.3, delta])
+    A, B = bike_jacobians(v, phi, delta)
+    np.testing.assert_allclose(lin["A"], A, atol=1e-12)
+    np.testing.assert_allclose(lin["B"], B, atol=1e-12)
+    np.testing.assert_array_equal(lin["C"], np.eye(4))  # no outputs declared: all states measured
+    np.testing.assert_array_equal(lin["D"], np.zeros((4, 2)))
+
+
+def test_dae_linearization_eliminates_the_algebraic_variable():
+    m = load_problem(PROBLEMS / "tank_dae.yaml").model
+    h, k, area = 1.7, 0.2, 1.0
+    lin = linearize(m, [h], [0.25], z=[k * np.sqrt(h)])
+    a = -k / (2 * np.sqrt(h) * area)
+    np.testing.assert_allclose(lin["A"], [[a]], rtol=1e-12)
+    np.testing.assert_allclose(lin["B"], [[1 / area]], rtol=1e-12)
+    np.testing.assert_allclose(lin["C"], [[a]], rtol=1e-12)  # the output fill_rate = (q_in - q_out)/area
+    np.testing.assert_allclose(lin["D"], [[1 / area]], rtol=1e-12)
+
+
+def test_equilibrium_of_the_tank():
+    m = load_problem(PROBLEMS / "tank_dae.yaml").model
+    x = equilibrium(m, [0.3], x_guess=[1.0], z_guess=[0.2])
+    assert x[0] == pytest.approx((0.3 / 0.2) ** 2, rel=1e-10)
+
+
+def test_equilibrium_failure_is_reported():
+    m = load_problem(PROBLEMS / "bike_setpoint.yaml").model  # px, py never settle: singular Jacobian
+    with pytest.raises(ValueError, match="no equilibrium can be computed"):
+        equilibrium(m, [0.0, 0.0], x_guess=[0, 0, 1, 0])
+
+
+def test_zero_order_hold_matches_scipy():
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        A = rng.normal(size=(4, 4)) * 3
+        B = rng.normal(size=(4, 2))
+        Ad, Bd = zero_order_hold(A, B, 0.7)
+        M = sl.expm(np.block([[A, B], [np.zeros((2, 6))]]) * 0.7)
+        np.testing.assert_allclose(Ad, M[:4, :4], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(Bd, M[:4, 4:], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(expm(A), sl.expm(A), rtol=1e-10, atol=1e-12)
+
+
+def test_discrete_linear_model_linearizes_to_its_matrices():
+    m = load_problem(PROBLEMS / "double_integrator_discrete.yaml").model
+    lin = linearize(m, [0.3, 0.1], [0.2])
+    np.testing.assert_array_equal(lin["A"], [[1, 0.1], [0, 1]])
+    np.testing.assert_array_equal(lin["B"], [[0.005], [0.1]])
+
+
+def test_cli_linearize_discrete():
+    r = CliRunner().invoke(app, ["linearize", str(PROBLEMS / "bike_setpoint.yaml"), "--at", "v=2", "--at",
+                                 "phi=0.3", "--at", "delta=0.1", "--discrete"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    A, B = bike_jacobians(2.0, 0.3, 0.1)
+    M = sl.expm(np.block([[A, B], [np.zeros((2, 6))]]) * 0.05)
+    np.testing.assert_allclose(out["A"], M[:4, :4], atol=1e-12)
+    np.testing.assert_allclose(out["B"], M[:4, 4:], atol=1e-12)
+    assert out["time"] == "discrete"
+
+
+def test_cli_linearize_bad_point():
+    r = CliRunner().invoke(app, ["linearize", str(PROBLEMS / "bike_setpoint.yaml"), "--at", "speed=2"])
+    assert r.exit_code == 2
+    assert "'speed' is not a state, input or algebraic variable" in r.output

@@ -1,0 +1,156 @@
+"""NMPC against independent references: LQR from python-control, an exact bounded least-squares QP
+(scipy), and the known closed loop of the bike set-point problem."""
+
+import json
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from scipy.optimize import lsq_linear
+from typer.testing import CliRunner
+
+from hilo_cli.cli import app
+from hilo_cli.closed_loop import run_closed_loop
+from hilo_cli.nmpc import NMPC
+from helpers import PROBLEMS, problem_from_text
+
+A = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, -0.1, 0.95]])
+B = np.array([[0.0, 0.01], [0.1, 0.0], [0.02, 0.1]])
+Q = np.diag([2.0, 1.0, 0.5])
+R = np.array([[0.3, 0.05], [0.05, 0.2]])
+
+
+def rows(M):
+    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in M) + "]"
+
+
+def lqr_spec(P, bounds=""):
+    return f"""hilo: 1
+name: lqr
+model:
+  time: discrete
+  dt: 0.1
+  states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
+  inputs: {{u1: {{{bounds}}}, u2: {{}}}}
+  linear:
+    A: {rows(A)}
+    B: {rows(B)}
+controller:
+  type: nmpc
+  horizon: 8
+  stage_cost:
+    - {{vars: [x1, x2, x3], weight: {rows(Q)}}}
+    - {{vars: [u1, u2], weight: {rows(R)}}}
+  terminal_cost:
+    - {{vars: [x1, x2, x3], weight: {rows(P)}}}
+"""
+
+
+def test_unconstrained_nmpc_first_input_is_lqr():
+    K, P, _ = control.dlqr(A, B, Q, R)
+    p = problem_from_text(lqr_spec(P))
+    mpc = NMPC(p.model, p.objective, p.spec.controller)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x = rng.normal(size=3) * 2
+        u, info = mpc.solve(x)
+        assert info.success
+        np.testing.assert_allclose(u, -K @ x, atol=1e-6)
+    # the Riccati solution of scipy agrees with python-control's: the reference is not one package's quirk
+    np.testing.assert_allclose(P, sl.solve_discrete_are(A, B, Q, R), rtol=1e-9)
+
+
+def condensed_reference(x0, N, P, lb, ub):
+    """The same finite-horizon problem as bounded linear least squares, solved exactly by BVLS."""
+    nx, nu = B.shape
+    LQ, LR, LP = sl.cholesky(Q), sl.cholesky(R), sl.cholesky(P)
+    # x_k = A^k x0 + sum_j A^(k-1-j) B u_j
+    Phi = [np.linalg.matrix_power(A, k) for k in range(N + 1)]
+    rows_m, rhs = [], []
+    for k in range(N + 1):
+        G = np.zeros((nx, N * nu))
+        for j in range(k):
+            G[:, j * nu:(j + 1) * nu] = Phi[k - 1 - j] @ B
+        L = LP if k == N else LQ
+        rows_m.append(L @ G)
+        rhs.append(-L @ Phi[k] @ x0)
+    for j in range(N):
+        G = np.zeros((nu, N * nu))
+        G[:, j * nu:(j + 1) * nu] = LR
+        rows_m.append(G)
+        rhs.append(np.zeros(nu))
+    lo = np.tile(lb, N)
+    hi = np.tile(ub, N)
+    res = lsq_linear(np.vstack(rows_m), np.concatenate(rhs), bounds=(lo, hi), method="bvls", tol=1e-14)
+    return res.x.reshape(N, nu)
+
+
+def test_bounded_nmpc_equals_exact_qp():
+    _, P, _ = control.dlqr(A, B, Q, R)
+    p = problem_from_text(lqr_spec(P, bounds="min: -0.4, max: 0.3"))
+    mpc = NMPC(p.model, p.objective, p.spec.controller)
+    lb, ub = np.array([-0.4, -np.inf]), np.array([0.3, np.inf])
+    active = 0
+    for x0 in ([3.0, -1.0, 2.0], [-2.5, 0.5, -1.0], [0.1, 0.0, 0.0]):
+        x0 = np.array(x0)
+        u, info = mpc.solve(x0)
+        assert info.success
+        ref = condensed_reference(x0, 8, P, lb, ub)
+        np.testing.assert_allclose(mpc.predicted_inputs(), ref, atol=1e-6)
+        active += int(np.sum(np.isclose(ref[:, 0], lb[0]) | np.isclose(ref[:, 0], ub[0])))
+    assert active >= 3  # the bounds do bind, or this test would prove nothing beyond LQR
+
+
+def test_bike_setpoint_closed_loop(tmp_path):
+    r = CliRunner().invoke(app, ["run", str(PROBLEMS / "bike_setpoint.yaml"), "--out", str(tmp_path / "bike"),
+                                 "--quiet"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "bike" / "summary.json").read_text())
+    assert summary["success"] and summary["solver_failures"] == 0
+    assert all(s["success"] for s in summary["steps"]) and len(summary["steps"]) == 100
+    data = np.genfromtxt(tmp_path / "bike" / "trajectory.csv", delimiter=",", names=True)
+    assert abs(data["v"][-1] - 2.0) < 0.01
+    a = data["a"][:-1]
+    assert np.all(np.abs(a) <= 1.0 + 1e-9)
+    assert np.all(np.abs(data["delta"][:-1]) <= 0.5 + 1e-9)
+    # the exact closed loop: full acceleration until v reaches 2 at step 40, then none
+    np.testing.assert_allclose(a[:39], 1.0, atol=1e-6)
+    np.testing.assert_allclose(a[41:], 0.0, atol=1e-6)
+    np.testing.assert_allclose(data["v"][40:], 2.0, atol=1e-3)
+    assert summary["max_constraint_violation"] <= 1e-9
+    assert sorted(summary["plots"]) == ["plots/inputs.png", "plots/states.png"]
+
+
+def test_rk4_and_collocation_give_the_same_closed_loop():
+    p = problem_from_text((PROBLEMS / "bike_setpoint.yaml").read_text().replace("steps: 100", "steps: 45"))
+    res_c = run_closed_loop(p)
+    text = (PROBLEMS / "bike_setpoint.yaml").read_text().replace("steps: 100", "steps: 45")
+    text = text.replace("  x0: {px: 0", "  discretization: {method: rk4}\n  x0: {px: 0")
+    res_r = run_closed_loop(problem_from_text(text))
+    np.testing.assert_allclose(res_c.X[:, 2], res_r.X[:, 2], atol=1e-4)
+
+
+def test_dae_controller_reaches_its_analytic_steady_state():
+    from hilo_cli.problem import load_problem
+
+    p = load_problem(PROBLEMS / "tank_dae.yaml")
+    res = run_closed_loop(p)
+    assert res.success
+    k, h_ref = 0.2, 2.0
+    assert res.X[-1, 0] == pytest.approx(h_ref, abs=1e-4)
+    assert res.U[-1, 0] == pytest.approx(k * np.sqrt(h_ref), abs=1e-4)
+    np.testing.assert_allclose(res.Z[:, 0], k * np.sqrt(res.X[:, 0]), atol=1e-8)  # consistent outflow
+    fill = (res.U[:, 0] - res.Z[:-1, 0])
+    assert fill.max() <= 0.25 + 1e-6  # the path constraint on the output holds on the real plant
+    assert fill.max() > 0.24  # and it is active, so it was really imposed
+    assert res.X[:, 0].max() <= 2.05 + 1e-6
+
+
+def test_dae_with_runge_kutta_in_the_controller():
+    from hilo_cli.problem import load_problem
+
+    p = load_problem(PROBLEMS / "tank_dae.yaml", ["model.discretization.method=rk4", "simulation.steps=25"])
+    res = run_closed_loop(p)
+    assert res.success
+    assert res.X[-1, 0] == pytest.approx(2.0, abs=2e-3)
