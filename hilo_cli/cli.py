@@ -15,7 +15,7 @@ EXIT_SPEC_ERROR = 2
 EXIT_RUN_FAILED = 1
 EXIT_INTERRUPTED = 130
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="hilo: a declarative problem compiler for optimal control and estimation. "
                        "Write a spec (YAML or JSON); validate it, run it, read the results.")
 
@@ -31,7 +31,9 @@ def _fail(err: SpecError) -> None:
 @app.command()
 def validate(specs: List[Path] = typer.Argument(..., help="Spec files to check."),
              set_: Optional[List[str]] = SetOption) -> None:
-    """Check specs without running anything: syntax, types, names, equations and dimensions."""
+    """Check specs without running them.
+
+    Checks syntax, types, names, equations and dimensions; exit code 2 if any spec is wrong."""
     from hilo_cli.problem import load_problem
 
     bad = 0
@@ -56,7 +58,9 @@ def run(spec: Path = typer.Argument(..., help="The spec file."),
         set_: Optional[List[str]] = SetOption,
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary line."),
         plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png.")) -> None:
-    """Run the closed loop of a spec and write trajectory.csv, summary.json and plots."""
+    """Run the closed loop of a spec.
+
+    Writes trajectory.csv, summary.json and plots/*.png to results/<name>/ (or --out)."""
     from hilo_cli.problem import load_problem
 
     try:
@@ -103,7 +107,7 @@ def linearize(spec: Path = typer.Argument(..., help="The spec file."),
                                                     "starting from the given states."),
               discrete: bool = typer.Option(False, "--discrete", help="Zero-order-hold discretization at dt."),
               set_: Optional[List[str]] = SetOption) -> None:
-    """Print the linearization (A, B, C, D) of a spec's model as JSON."""
+    """Print the linearized model (A, B, C, D) as JSON."""
     import json
 
     import numpy as np
@@ -150,7 +154,9 @@ def linearize(spec: Path = typer.Argument(..., help="The spec file."),
 
 @app.command()
 def schema(out: Path = typer.Option(Path("schemas/hilo.schema.json"), "--out", help="Where to write it.")) -> None:
-    """Write the JSON Schema of specs (for editor completion and hover help)."""
+    """Write the JSON Schema of specs.
+
+    Editors use it for completion and hover help."""
     from hilo_cli.reference import json_schema
 
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -160,7 +166,9 @@ def schema(out: Path = typer.Option(Path("schemas/hilo.schema.json"), "--out", h
 
 @app.command()
 def docs(out: Path = typer.Option(Path("docs/spec-reference.md"), "--out", help="Where to write it.")) -> None:
-    """Write the spec reference (Markdown) generated from the spec models."""
+    """Write the spec reference (Markdown).
+
+    Generated from the field descriptions of the spec models."""
     from hilo_cli.reference import markdown_reference
 
     out.parent.mkdir(parents=True, exist_ok=True)
