@@ -19,7 +19,7 @@ Grammar (lowest precedence first)::
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 FUNCTIONS: dict[str, tuple[int, int | None]] = {
     # name: (min arity, max arity); None means any number >= min
@@ -257,7 +257,7 @@ class _Parser:
             if not isinstance(node, Name):
                 raise ParseError("only a function or a variable name can be followed by '('",
                                  self.tok.offset, hint="write a multiplication explicitly, e.g. (a)*(b)")
-            open_tok = self.next()
+            self.next()
             args = []
             if not self.accept(")"):
                 while True:
@@ -268,7 +268,6 @@ class _Parser:
                         raise ParseError(f"expected ',' or ')' in the call of '{node.name}', found "
                                          f"{self.describe(self.tok)}", self.tok.offset)
             node = Call(node.offset, node.name, args)
-            node.paren = open_tok.offset  # type: ignore[attr-defined]
         return node
 
     def atom(self) -> Node:
@@ -364,13 +363,3 @@ def parse_program(text: str) -> list[Statement]:
             raise ParseError("only one '=' per equation", p.tok.offset)
         p.finish()
         out.append(_classify(lhs, rhs, start))
-
-
-@dataclass
-class Program:
-    """A parsed equations block with definitions sorted so that each comes after what it uses."""
-
-    statements: list[Statement] = field(default_factory=list)
-
-    def definitions(self) -> list[Statement]:
-        return [s for s in self.statements if s.kind == "def"]

@@ -58,10 +58,6 @@ class SpecErrors(SpecError):
         return "\n".join(e.format() for e in self.errors)
 
 
-class SolverFailure(Exception):
-    """A numerical solver failed in a way the spec says should stop the run."""
-
-
 def dotted(path) -> str:
     """('model', 'inputs', 'a', 'max') -> 'model.inputs.a.max'; list indices as [i]."""
     out = ""

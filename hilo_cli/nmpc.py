@@ -163,9 +163,6 @@ class NMPC:
             out[i] = vals[name][j]
         return out
 
-    def reset(self) -> None:
-        self.prev = None
-
     def solve(self, x0: np.ndarray, t0: float = 0.0, z0: np.ndarray | None = None) -> tuple[np.ndarray, SolveInfo]:
         m = self.model
         z0 = m.z0 if z0 is None else z0

@@ -10,12 +10,9 @@ from pydantic_core import PydanticUndefined
 
 from hilo_cli.spec import Spec
 
-SCHEMA_ID = "https://hilo.dev/schemas/hilo.schema.json"
-
-
 def json_schema() -> str:
     schema = Spec.model_json_schema()
-    schema = {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID, **schema}
+    schema = {"$schema": "https://json-schema.org/draft/2020-12/schema", **schema}
     return json.dumps(schema, indent=2, sort_keys=False) + "\n"
 
 

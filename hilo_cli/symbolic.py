@@ -133,11 +133,3 @@ def _compare(op: str, a, b):
     if op == ">":
         return a > b
     return a == b
-
-
-def constraint_parts(node: Compare) -> list[tuple]:
-    """Split a comparison chain into (lower, expr_node_pair, upper) pieces as g(.) in [lb, ub] form.
-
-    Returns a list of (lhs, op, rhs) node triples; callers turn each into ``lhs - rhs <= 0`` or ``== 0``.
-    """
-    return [(a, op, b) for op, a, b in zip(node.ops, node.operands, node.operands[1:])]

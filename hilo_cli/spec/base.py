@@ -114,7 +114,6 @@ def check_refs(v: Any) -> Any:
 
 
 EXPR_OR_NUMBER_SCHEMA = {"anyOf": [{"type": "number"}, {"type": "string"}]}
-ExprOrNumber = Annotated[Any, BeforeValidator(check_expr_or_number), WithJsonSchema(EXPR_OR_NUMBER_SCHEMA)]
 Refs = Annotated[Any, BeforeValidator(check_refs), WithJsonSchema(
     {"anyOf": [EXPR_OR_NUMBER_SCHEMA, {"type": "array", "items": EXPR_OR_NUMBER_SCHEMA}]})]
 
