@@ -44,6 +44,14 @@ def validate(specs: List[Path] = typer.Argument(..., help="Spec files to check."
             typer.echo(f"error: {e.format()}", err=True)
             bad += 1
             continue
+        try:
+            from hilo_cli.controllers import check_controller
+
+            check_controller(p)
+        except SpecError as e:
+            typer.echo(f"error: {e.format()}", err=True)
+            bad += 1
+            continue
         m = p.model
         typer.echo(f"{spec}: ok ({m.time}, {m.nx} states, {m.nz} algebraic, {m.nu} inputs, "
                    f"{m.np_} parameters" + (f", {p.spec.controller.type} controller" if p.spec.controller else "")

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 
-from hilo_cli.nmpc import NMPC, SolveInfo
+from hilo_cli.nmpc import SolveInfo
 from hilo_cli.problem import Problem
 from hilo_cli.simulator import Plant
 
@@ -21,9 +22,11 @@ class LoopResult:
     Y: np.ndarray  # (steps + 1) x ny, declared outputs
     Z: np.ndarray  # (steps + 1) x nz
     refs: dict  # column name -> values at t[:-1]
+    dt: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the interval of each step
+    extra: dict = field(default_factory=dict)  # controller values per step (path variable, slack, PID error)
     infos: list = field(default_factory=list)  # SolveInfo per step (empty without a controller)
     steps_requested: int = 0
-    status: str = "completed"  # completed | interrupted | solver_failure
+    status: str = "completed"  # completed | interrupted | solver_failure | simulation_failure
     message: str = ""
     setup_time: float = 0.0
 
@@ -37,15 +40,19 @@ class LoopResult:
 
 
 def _reference_fn(problem: Problem):
-    """Columns ref_<var> for cost terms whose references depend only on time and parameters."""
-    m = problem.model
+    """Columns ref_<var> for NMPC cost terms whose references depend only on time and parameters (and the
+    path variable, evaluated along the controller's path)."""
     ctrl = problem.spec.controller
-    if ctrl is None:
+    if ctrl is None or ctrl.type != "nmpc":
         return [], None
     from hilo_cli.dynamics import parse_at
+    from hilo_cli.references import table_reference
     from hilo_cli.symbolic import to_casadi
 
+    m = problem.controller_model
+    plant = problem.model
     env = m.env()
+    theta = m.x[plant.nx:]
     names, exprs = [], []
     for i, term in enumerate(ctrl.stage_cost):
         if term.expr is not None:
@@ -55,17 +62,20 @@ def _reference_fn(problem: Problem):
         for j, (v, r) in enumerate(zip(vars_, refs)):
             if f"ref_{v}" in names:
                 continue
+            path = ("controller", "stage_cost", i, "ref") + ((j,) if isinstance(term.ref, list) else ())
             if isinstance(r, str):
-                e = to_casadi(parse_at(r, problem.smap, ("controller", "stage_cost", i, "ref")), env)
-                if ca.depends_on(ca.SX(e), ca.vertcat(m.x, m.u, m.z)):
-                    continue
+                e = to_casadi(parse_at(r, problem.smap, path), env)
+            elif isinstance(r, dict):
+                e = table_reference(r, env, problem.smap, path, problem.base_dir)
             else:
-                e = r
+                e = ca.SX(r)
+            if ca.depends_on(ca.SX(e), ca.vertcat(m.x[:plant.nx], m.u, m.z)):
+                continue
             names.append(f"ref_{v}")
             exprs.append(e)
     if not names:
         return [], None
-    return names, ca.Function("refs", [m.t, m.p], [ca.vertcat(*exprs)])
+    return names, ca.Function("refs", [m.t, theta, m.p], [ca.vertcat(*exprs)])
 
 
 class _StopRequest:
@@ -98,13 +108,13 @@ class _StopRequest:
 
 
 def run_closed_loop(problem: Problem, on_step: Callable[[int, SolveInfo | None], None] | None = None,
-                    controller: NMPC | None = None) -> LoopResult:
+                    controller=None) -> LoopResult:
     with _StopRequest() as stop:
         return _run(problem, on_step, controller, stop)
 
 
 def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResult:
-    import time
+    from hilo_cli.controllers import make_controller
 
     spec, m = problem.spec, problem.model
     sim = spec.simulation
@@ -113,18 +123,19 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
         p_plant[m.parameters.index(name)] = val
     t_setup = time.perf_counter()
     plant = Plant(m, sim.integrator, sim.abstol, sim.reltol, p_plant)
-    if controller is None and problem.objective is not None:
-        controller = NMPC(m, problem.objective, spec.controller)
+    if controller is None:
+        controller = make_controller(problem)
     setup = time.perf_counter() - t_setup
     ref_names, ref_fn = _reference_fn(problem)
     x = m.x0.copy()
     u_idle = np.clip(np.zeros(m.nu), *m.bounds["u"])
     z = plant.consistent_z(x, u_idle, 0.0) if m.nz else np.zeros(0)
-    X, U, Y, Z, R, infos = [x], [], [], [z], [], []
+    X, U, Y, Z, R, DT, infos = [x], [], [], [z], [], [], []
+    extra: dict[str, list] = {}
     status, message = "completed", ""
+    t = 0.0
     try:
         for k in range(sim.steps):
-            t = k * m.dt
             info = None
             if controller is not None:
                 u, info = controller.solve(x, t, z)
@@ -135,19 +146,23 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
                     break
             else:
                 u = u_idle
+            dt = m.dt if info is None or info.dt is None else info.dt
             Y.append(plant.output(x, u, t))
             if ref_fn is not None:
-                R.append(np.array(ref_fn(t, m.p_values)).ravel())
-            x = plant.step(x, u, t)
-            if not np.all(np.isfinite(x)):
-                status, message = "simulation_failure", f"the plant state is not finite after step {k}"
-                U.append(u)
-                X.append(x)
-                Z.append(plant.z.copy())
-                break
+                theta = [info.extra[n] for n in problem.controller_model.states[m.nx:]] if info else []
+                R.append(np.array(ref_fn(t, theta, m.p_values)).ravel())
+            if info is not None:
+                for key, val in info.extra.items():
+                    extra.setdefault(key, [np.nan] * k).append(val)
+            x = plant.step(x, u, t, dt)
             U.append(u)
             X.append(x)
+            DT.append(dt)
             Z.append(plant.z.copy() if m.nz else np.zeros(0))
+            t += dt
+            if not np.all(np.isfinite(x)):
+                status, message = "simulation_failure", f"the plant state is not finite after step {k}"
+                break
             if on_step is not None:
                 on_step(k, info)
             if stop.requested:
@@ -158,28 +173,26 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
     X = np.array(X[:n + 1]).reshape(n + 1, m.nx)
     Z = np.array(Z[:n + 1]).reshape(n + 1, m.nz)
     u_last = U[-1] if U else u_idle
-    Y = Y[:n] + [plant.output(X[-1], u_last, n * m.dt)]
+    Y = Y[:n] + [plant.output(X[-1], u_last, t)]
     refs = {}
     if ref_names and R:
         Rm = np.array(R[:n])
         refs = {name: Rm[:, i] for i, name in enumerate(ref_names)}
-    return LoopResult(t=np.arange(n + 1) * m.dt, X=X, U=np.array(U).reshape(n, m.nu),
-                      Y=np.array(Y).reshape(n + 1, len(m.outputs)), Z=Z, refs=refs, infos=infos,
-                      steps_requested=sim.steps, status=status, message=message, setup_time=setup)
+    times = np.concatenate([[0.0], np.cumsum(DT[:n])])
+    return LoopResult(t=times, X=X, U=np.array(U).reshape(n, m.nu), Y=np.array(Y).reshape(n + 1, len(m.outputs)),
+                      Z=Z, refs=refs, dt=np.array(DT[:n]), extra={k: np.array(v[:n]) for k, v in extra.items()},
+                      infos=infos, steps_requested=sim.steps, status=status, message=message, setup_time=setup)
 
 
 def closed_loop_cost(problem: Problem, res: LoopResult) -> float:
-    """Sum of the stage cost along the closed loop, k = 0..steps-1."""
-    if problem.objective is None or res.steps == 0:
-        return 0.0
-    m = problem.model
-    l = problem.objective.stage.map(res.steps)
-    vals = l(res.t[:-1].reshape(1, -1), res.X[:-1].T, res.Z[:-1].T, res.U.T, np.tile(m.p_values, (res.steps, 1)).T)
-    return float(np.sum(np.array(vals)))
+    """Sum of the controller's stage cost along the closed loop, k = 0..steps-1."""
+    from hilo_cli.controllers import stage_costs
+
+    return float(np.sum(stage_costs(problem, res)))
 
 
 def constraint_violation(problem: Problem, res: LoopResult) -> float:
-    """The largest amount by which the closed loop violates a bound or a path constraint (0 if none)."""
+    """The largest amount by which the closed loop violates a bound or a hard path constraint (0 if none)."""
     m = problem.model
     worst = 0.0
 
@@ -188,14 +201,20 @@ def constraint_violation(problem: Problem, res: LoopResult) -> float:
             return 0.0
         return float(np.max(np.maximum(np.maximum(lb - vals, vals - ub), 0.0), initial=0.0))
 
-    if res.steps:
-        worst = max(worst, over(res.U, *m.bounds["u"]), over(res.X[1:], *m.bounds["x"]))
-        if m.nz:
-            worst = max(worst, over(res.Z[1:], *m.bounds["z"]))
-        obj = problem.objective
-        if obj is not None and obj.path.n:
-            for k in range(res.steps):
-                g = np.array(obj.path.fn(res.t[k], res.X[k], res.Z[k], res.U[k], m.p_values)).ravel()
-                rows = obj.path.uses_input if k == 0 else np.ones(obj.path.n, dtype=bool)
-                worst = max(worst, over(g[rows], obj.path.lb[rows], obj.path.ub[rows]))
+    if not res.steps:
+        return worst
+    worst = max(worst, over(res.U, *m.bounds["u"]), over(res.X[1:], *m.bounds["x"]))
+    if m.nz:
+        worst = max(worst, over(res.Z[1:], *m.bounds["z"]))
+    obj = problem.objective
+    if obj is not None and obj.path.n:
+        cm = problem.controller_model
+        for k in range(res.steps):
+            xk, uk = res.X[k], res.U[k]
+            if cm.nx > m.nx:
+                xk = np.concatenate([xk, [res.extra[n][k] for n in cm.states[m.nx:]]])
+                uk = np.concatenate([uk, [res.extra[n][k] for n in cm.inputs[m.nu:]]])
+            g = np.array(obj.path.fn(res.t[k], xk, res.Z[k], uk, m.p_values, res.dt[k])).ravel()
+            rows = (obj.path.uses_input if k == 0 else np.ones(obj.path.n, dtype=bool)) & ~obj.path.soft
+            worst = max(worst, over(g[rows], obj.path.lb[rows], obj.path.ub[rows]))
     return worst

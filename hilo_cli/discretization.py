@@ -1,7 +1,7 @@
 """Discretization of continuous models: explicit Runge-Kutta by Butcher tableau and orthogonal collocation.
 
-Every step function has the signature F(x, z_guess, u, p, t0) -> (x_next, z_next) over one sampling
-interval model.dt (split into ``substeps``); inputs are held constant over the interval. For DAEs, explicit
+Every step function has the signature F(x, z_guess, u, p, t0, dt) -> (x_next, z_next) over one sampling
+interval of length dt (split into ``substeps``); inputs are held constant over the interval. For DAEs, explicit
 Runge-Kutta solves the algebraic equations at every stage with a Newton rootfinder; collocation treats the
 algebraic variables at the collocation points as unknowns of its equations.
 """
@@ -48,11 +48,18 @@ def _z_solver(model: DynamicModel) -> ca.Function:
     return ca.rootfinder("zsolve", "newton", g, {"abstol": 1e-12, "max_iter": 50, "error_on_fail": False})
 
 
-def rk_step(model: DynamicModel, method: str, substeps: int, dt: float) -> ca.Function:
+def _symbols(model: DynamicModel, nz: int | None = None):
+    return tuple(ca.SX.sym(n, s) for n, s in (("x", model.nx), ("zg", model.nz if nz is None else nz),
+                                               ("u", model.nu), ("p", model.np_), ("t0", 1), ("dt", 1)))
+
+
+SIGNATURE = (["x", "z", "u", "p", "t0", "dt"], ["xf", "zf"])
+
+
+def rk_step(model: DynamicModel, method: str, substeps: int) -> ca.Function:
     A, b, c = (np.array(v) for v in BUTCHER[method])
     fm = model.function()
-    x, zg, u, p, t0 = (ca.SX.sym(n, s) for n, s in
-                       (("x", model.nx), ("zg", model.nz), ("u", model.nu), ("p", model.np_), ("t0", 1)))
+    x, zg, u, p, t0, dt = _symbols(model)
     zs = _z_solver(model) if model.nz else None
     h = dt / substeps
     xk, zk, tk = x, zg, t0
@@ -66,24 +73,24 @@ def rk_step(model: DynamicModel, method: str, substeps: int, dt: float) -> ca.Fu
         xk = xk + h * sum((b[i] * ks[i] for i in range(len(b)) if b[i] != 0), ca.SX.zeros(model.nx))
         tk = tk + h
         zk = zs(zk, ca.vertcat(tk, xk, u, p)) if zs is not None else ca.SX(0, 1)
-    return ca.Function("F", [x, zg, u, p, t0], [xk, zk], ["x", "z", "u", "p", "t0"], ["xf", "zf"])
+    return ca.Function("F", [x, zg, u, p, t0, dt], [xk, zk], *SIGNATURE)
 
 
 class Collocation:
     """Collocation equations over one sampling interval with ``substeps`` sub-intervals.
 
-    ``equations`` is G(x0, V, u, p, t0) -> (residual, x_end, z_end); V holds, per sub-interval, the states and
-    algebraic variables at the d collocation points. ``guess(x0, z)`` fills V with constants.
+    ``equations`` is G(x0, V, u, p, t0, dt) -> (residual, x_end, z_end); V holds, per sub-interval, the states
+    and algebraic variables at the d collocation points. ``guess(x0, z)`` fills V with constants.
     """
 
-    def __init__(self, model: DynamicModel, degree: int, scheme: str, substeps: int, dt: float):
+    def __init__(self, model: DynamicModel, degree: int, scheme: str, substeps: int):
         self.degree, self.scheme, self.substeps = degree, scheme, substeps
-        self.model, self.dt = model, dt
+        self.model = model
         tau, C, D = collocation_coefficients(degree, scheme)
         nx, nz, d = model.nx, model.nz, degree
         self.nv = substeps * d * (nx + nz)
         fm = model.function()
-        x0, u, p, t0 = (ca.SX.sym(n, s) for n, s in (("x0", nx), ("u", model.nu), ("p", model.np_), ("t0", 1)))
+        x0, _, u, p, t0, dt = _symbols(model)
         V = ca.SX.sym("V", self.nv)
         h = dt / substeps
         res = []
@@ -106,8 +113,8 @@ class Collocation:
             xs = sum((D[j] * Xc[j] for j in range(d + 1)), ca.SX.zeros(nx))
             if nz:
                 z_end = Zc[-1] if scheme == "radau" else self._extrapolate(tau, Zc)
-        self.equations = ca.Function("G", [x0, V, u, p, t0], [ca.vertcat(*res), xs, z_end],
-                                     ["x0", "V", "u", "p", "t0"], ["res", "xf", "zf"])
+        self.equations = ca.Function("G", [x0, V, u, p, t0, dt], [ca.vertcat(*res), xs, z_end],
+                                     ["x0", "V", "u", "p", "t0", "dt"], ["res", "xf", "zf"])
         xg, zg = ca.SX.sym("xg", nx), ca.SX.sym("zg", nz)
         self.guess = ca.Function("guess", [xg, zg], [ca.repmat(ca.vertcat(xg, zg), substeps * d, 1)])
 
@@ -122,39 +129,34 @@ class Collocation:
         return out
 
     def step(self) -> ca.Function:
-        """The step function F(x, z_guess, u, p, t0) -> (x_next, z_next), solving G = 0 by Newton."""
+        """The step function F(x, z_guess, u, p, t0, dt) -> (x_next, z_next), solving G = 0 by Newton."""
         G = self.equations
-        x, zg, u, p, t0 = (ca.SX.sym(n, s) for n, s in (("x", G.size1_in(0)), ("zg", max(0, self._nz())),
-                                                         ("u", G.size1_in(2)), ("p", G.size1_in(3)), ("t0", 1)))
+        x, zg, u, p, t0, dt = _symbols(self.model)
         V = ca.SX.sym("V", self.nv)
-        args = ca.vertcat(x, u, p, t0)
-        rf = ca.rootfinder("collocation", "newton", ca.Function("r", [V, args], [G(x, V, u, p, t0)[0]]),
+        args = ca.vertcat(x, u, p, t0, dt)
+        rf = ca.rootfinder("collocation", "newton", ca.Function("r", [V, args], [G(x, V, u, p, t0, dt)[0]]),
                            {"abstol": 1e-12, "max_iter": 50, "error_on_fail": False})
         Vs = rf(self.guess(x, zg), args)
-        _, xf, zf = G(x, Vs, u, p, t0)
+        _, xf, zf = G(x, Vs, u, p, t0, dt)
         if self.scheme == "legendre" and self.model.nz:
             # the end point is no collocation point: make z consistent with x there
-            zf = _z_solver(self.model)(zf, ca.vertcat(t0 + self.dt, xf, u, p))
-        return ca.Function("F", [x, zg, u, p, t0], [xf, zf], ["x", "z", "u", "p", "t0"], ["xf", "zf"])
-
-    def _nz(self) -> int:
-        return self.guess.size1_in(1)
+            zf = _z_solver(self.model)(zf, ca.vertcat(t0 + dt, xf, u, p))
+        return ca.Function("F", [x, zg, u, p, t0, dt], [xf, zf], *SIGNATURE)
 
 
 def discrete_step(model: DynamicModel) -> ca.Function:
-    """The update of a discrete-time model, in the common step-function signature (t0 = k*dt)."""
+    """The update of a discrete-time model in the common signature (t0 = k*dt; dt is the model's own)."""
     fm = model.function()
-    x, zg, u, p, t0 = (ca.SX.sym(n, s) for n, s in
-                       (("x", model.nx), ("zg", 0), ("u", model.nu), ("p", model.np_), ("t0", 1)))
+    x, zg, u, p, t0, dt = _symbols(model, nz=0)
     xn = fm(t0, x, ca.SX(0, 1), u, p)[0]
-    return ca.Function("F", [x, zg, u, p, t0], [xn, ca.SX(0, 1)], ["x", "z", "u", "p", "t0"], ["xf", "zf"])
+    return ca.Function("F", [x, zg, u, p, t0, dt], [xn, ca.SX(0, 1)], *SIGNATURE)
 
 
 def step_function(model: DynamicModel, disc=None) -> ca.Function:
-    """The model's step over dt by its discretization (a discrete model's own update)."""
+    """The model's step by its discretization (a discrete model's own update)."""
     if model.time == "discrete":
         return discrete_step(model)
     disc = disc or model.discretization
     if disc.method == "collocation":
-        return Collocation(model, disc.degree, disc.scheme, disc.substeps, model.dt).step()
-    return rk_step(model, disc.method, disc.substeps, model.dt)
+        return Collocation(model, disc.degree, disc.scheme, disc.substeps).step()
+    return rk_step(model, disc.method, disc.substeps)

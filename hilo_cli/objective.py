@@ -1,4 +1,8 @@
-"""Builder: costs and constraints of a controller spec as CasADi functions of (t, x, z, u, p)."""
+"""Builder: costs and constraints of a controller spec as CasADi functions of (t, x, z, u, p, dt).
+
+``dt`` is the length of the sampling interval: a constant, or a decision variable when the controller
+optimizes its sampling intervals; stage costs and path constraints may use it by name.
+"""
 
 from __future__ import annotations
 
@@ -13,19 +17,28 @@ from hilo_cli.equations import Compare, Num
 from hilo_cli.errors import SpecError, dotted, suggest
 from hilo_cli.loader import SourceMap
 from hilo_cli.matrices import weight_matrix
+from hilo_cli.references import table_reference
 from hilo_cli.symbolic import to_casadi
 
 
 @dataclass
 class Constraints:
-    """g(t, x, z, u, p) within [lb, ub]; ``uses_input`` per row (rows without inputs are imposed on the
-    predicted states x1..xN, so the current state can never make the problem infeasible)."""
+    """g(t, x, z, u, p, dt) within [lb, ub]; ``uses_input`` per row (rows without inputs are imposed on the
+    predicted states x1..xN, so the current state can never make the problem infeasible). Soft rows have a
+    finite ``soft_max`` (inf: no bound) and weights; hard rows have NaN there."""
 
     fn: ca.Function
     lb: np.ndarray
     ub: np.ndarray
     uses_input: np.ndarray
     text: list
+    soft_w2: np.ndarray
+    soft_w1: np.ndarray
+    soft_max: np.ndarray
+
+    @property
+    def soft(self) -> np.ndarray:
+        return ~np.isnan(self.soft_w2)
 
     @property
     def n(self) -> int:
@@ -34,14 +47,17 @@ class Constraints:
 
 @dataclass
 class ControlObjective:
-    stage: ca.Function  # l(t, x, z, u, p)
+    stage: ca.Function  # l(t, x, z, u, p, dt)
     terminal: ca.Function  # e(t, x, z, p)
     path: Constraints
     final: Constraints  # terminal constraints, fn(t, x, z, p)
 
 
+DT = ca.SX.sym("dt")
+
+
 def _args(model: DynamicModel, with_u: bool = True) -> list:
-    return [model.t, model.x, model.z] + ([model.u] if with_u else []) + [model.p]
+    return [model.t, model.x, model.z] + ([model.u, model.p, DT] if with_u else [model.p])
 
 
 def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, base_dir: Path):
@@ -66,11 +82,13 @@ def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, ba
                         dotted(path + ("ref",)))
     ref_exprs = []
     for i, r in enumerate(refs):
+        rp = path + (("ref", i) if isinstance(term.ref, list) else ("ref",))
         if isinstance(r, str):
-            rp = path + (("ref", i) if isinstance(term.ref, list) else ("ref",))
             node = parse_at(r, smap, rp)
             check_at(node, env, smap, rp, r)
             ref_exprs.append(to_casadi(node, env))
+        elif isinstance(r, dict):
+            ref_exprs.append(table_reference(r, env, smap, rp, base_dir))
         else:
             ref_exprs.append(r)
     W = weight_matrix(term.weight, len(names), smap, path + ("weight",), base_dir)
@@ -89,10 +107,11 @@ def _cost(terms, model, env, smap, path, base_dir, terminal: bool):
     return total
 
 
-def _constraints(texts, model, env, smap, path, terminal: bool) -> Constraints:
-    rows, lbs, ubs, uses, shown = [], [], [], [], []
-    for i, text in enumerate(texts):
-        p = path + (i,)
+def _constraints(items, model, env, smap, path, terminal: bool) -> Constraints:
+    rows, lbs, ubs, uses, shown, soft = [], [], [], [], [], []
+    for i, item in enumerate(items):
+        p = path + (i, "expr")
+        text = item.expr
         node = parse_at(text, smap, p)
         if not isinstance(node, Compare):
             raise SpecError("a constraint is a comparison such as 'x <= 1', 'a*v >= -2' or '-1 <= x <= 1'",
@@ -118,15 +137,24 @@ def _constraints(texts, model, env, smap, path, terminal: bool) -> Constraints:
             ubs.append(c if op in ("<=", "==") else np.inf)
             uses.append(bool(model.nu and ca.depends_on(g, model.u)))
             shown.append(text)
+            sp = item.soft
+            soft.append((np.nan, np.nan, np.nan) if sp is None else
+                        (sp.weight, sp.linear_weight, np.inf if sp.max is None else sp.max))
     args = _args(model, with_u=not terminal)
     g = ca.vertcat(*rows) if rows else ca.SX(0, 1)
     fn = ca.Function("terminal_g" if terminal else "path_g", args, [g])
-    return Constraints(fn, np.array(lbs), np.array(ubs), np.array(uses, dtype=bool), shown)
+    w = np.array(soft, dtype=float).reshape(-1, 3)
+    return Constraints(fn, np.array(lbs), np.array(ubs), np.array(uses, dtype=bool), shown,
+                       w[:, 0], w[:, 1], w[:, 2])
 
 
-def build_objective(ctrl, model: DynamicModel, smap: SourceMap, base_dir: Path) -> ControlObjective:
+def build_objective(ctrl, model: DynamicModel, smap: SourceMap, base_dir: Path,
+                    extra_stage_cost=None) -> ControlObjective:
     env = model.env()
-    l = _cost(ctrl.stage_cost, model, env, smap, ("controller", "stage_cost"), base_dir, False)
+    stage_env = {**env, "dt": DT}
+    l = _cost(ctrl.stage_cost, model, stage_env, smap, ("controller", "stage_cost"), base_dir, False)
+    if extra_stage_cost is not None:
+        l = l + extra_stage_cost
     e = _cost(ctrl.terminal_cost, model, env, smap, ("controller", "terminal_cost"), base_dir, True)
     if not ctrl.stage_cost and not ctrl.terminal_cost:
         raise SpecError("the controller has no cost", smap.locate(("controller",)), "controller",
@@ -134,7 +162,7 @@ def build_objective(ctrl, model: DynamicModel, smap: SourceMap, base_dir: Path) 
     return ControlObjective(
         stage=ca.Function("l", _args(model), [l]),
         terminal=ca.Function("e", _args(model, with_u=False), [e]),
-        path=_constraints(ctrl.constraints, model, env, smap, ("controller", "constraints"), False),
+        path=_constraints(ctrl.constraints, model, stage_env, smap, ("controller", "constraints"), False),
         final=_constraints(ctrl.terminal_constraints, model, env, smap, ("controller", "terminal_constraints"),
                            True),
     )

@@ -38,14 +38,20 @@ def _num(v: float):
 
 def trajectory_csv(problem: Problem, res: LoopResult) -> str:
     m = problem.model
-    cols = ["t"] + m.states + m.algebraic + m.inputs + m.outputs + list(res.refs)
+    extra = {k: v for k, v in res.extra.items() if len(v) == res.steps}
+    free_dt = bool(res.steps) and not np.allclose(res.dt, m.dt, rtol=0, atol=1e-15)
+    cols = ["t"] + m.states + m.algebraic + m.inputs + m.outputs + list(res.refs) + (["dt"] if free_dt else []) \
+        + list(extra)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
     for k in range(res.steps + 1):
-        u = res.U[k] if k < res.steps else np.full(m.nu, np.nan)  # no input is applied after the last state
-        refs = [res.refs[c][k] if k < res.steps else np.nan for c in res.refs]
-        row = [res.t[k], *res.X[k], *res.Z[k], *u, *res.Y[k], *refs]
+        last = k == res.steps  # no input is applied after the last state
+        u = res.U[k] if not last else np.full(m.nu, np.nan)
+        refs = [res.refs[c][k] if not last else np.nan for c in res.refs]
+        more = ([res.dt[k] if not last else np.nan] if free_dt else []) + \
+            [extra[c][k] if not last else np.nan for c in extra]
+        row = [res.t[k], *res.X[k], *res.Z[k], *u, *res.Y[k], *refs, *more]
         w.writerow(["" if not np.isfinite(v) else repr(float(v)) for v in row])
     return buf.getvalue()
 
@@ -73,8 +79,11 @@ def summary(problem: Problem, res: LoopResult) -> dict:
             "total": _num(times.sum()) if times.size else None,
         },
         "final_state": {n: _num(v) for n, v in zip(m.states, res.X[-1])},
-        "steps": [{"k": k, "t": _num(k * m.dt), "status": i.status, "success": i.success,
-                   "iterations": i.iterations, "solve_time_s": i.solve_time, "cost": _num(i.cost)}
+        "controller": problem.spec.controller.type if problem.spec.controller else None,
+        "max_slack": _num(np.max(res.extra["max_slack"], initial=0.0)) if "max_slack" in res.extra else None,
+        "steps": [{"k": k, "t": _num(res.t[k]) if k < len(res.t) else None, "status": i.status, "success": i.success,
+                   "iterations": i.iterations, "solve_time_s": i.solve_time, "cost": _num(i.cost),
+                   **({"slack": _num(i.extra["max_slack"])} if "max_slack" in i.extra else {})}
                   for k, i in enumerate(res.infos)],
     }
 

@@ -32,20 +32,20 @@ class Plant:
 
     def _sundials(self, name: str, abstol: float, reltol: float) -> ca.Function:
         m = self.model
-        t0 = ca.SX.sym("t0")
-        tau = ca.SX.sym("tau")
-        # the integrator runs on tau in [0, dt]; absolute time t = t0 + tau enters as a parameter
-        ode = ca.substitute(m.f, m.t, t0 + tau)
-        dae = {"x": m.x, "p": ca.vertcat(m.p, t0), "u": m.u, "t": tau, "ode": ode}
+        t0, dt, tau = ca.SX.sym("t0"), ca.SX.sym("dt"), ca.SX.sym("tau")
+        # the integrator runs on tau in [0, 1]; t = t0 + tau*dt, so one integrator serves every interval length
+        ode = dt * ca.substitute(m.f, m.t, t0 + tau * dt)
+        dae = {"x": m.x, "p": ca.vertcat(m.p, t0, dt), "u": m.u, "t": tau, "ode": ode}
         if m.nz:
             dae["z"] = m.z
-            dae["alg"] = ca.substitute(m.g, m.t, t0 + tau)
+            dae["alg"] = ca.substitute(m.g, m.t, t0 + tau * dt)
         opts = {"abstol": abstol, "reltol": reltol, "max_num_steps": 100000}
-        intg = ca.integrator("plant", name, dae, 0.0, m.dt, opts)
+        intg = ca.integrator("plant", name, dae, 0.0, 1.0, opts)
         x, zg, u, p = ca.MX.sym("x", m.nx), ca.MX.sym("zg", m.nz), ca.MX.sym("u", m.nu), ca.MX.sym("p", m.np_)
-        t = ca.MX.sym("t0")
-        r = intg(x0=x, z0=zg, u=u, p=ca.vertcat(p, t))
-        return ca.Function("F", [x, zg, u, p, t], [r["xf"], r["zf"]], ["x", "z", "u", "p", "t0"], ["xf", "zf"])
+        t, h = ca.MX.sym("t0"), ca.MX.sym("dt")
+        r = intg(x0=x, z0=zg, u=u, p=ca.vertcat(p, t, h))
+        return ca.Function("F", [x, zg, u, p, t, h], [r["xf"], r["zf"]], ["x", "z", "u", "p", "t0", "dt"],
+                           ["xf", "zf"])
 
     def consistent_z(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
         """Algebraic variables consistent with x and u at time t (Newton from the last value)."""
@@ -57,8 +57,9 @@ class Plant:
         self.z = np.array(rf(self.z, np.concatenate([[t], x, u, self.p]))).ravel()
         return self.z
 
-    def step(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
-        xf, zf = self._F(x, self.z, u, self.p, t)
+    def step(self, x: np.ndarray, u: np.ndarray, t: float, dt: float | None = None) -> np.ndarray:
+        """The state after one interval (model.dt, or ``dt`` where a controller chose it)."""
+        xf, zf = self._F(x, self.z, u, self.p, t, self.model.dt if dt is None else dt)
         self.z = np.array(zf).ravel()
         return np.array(xf).ravel()
 

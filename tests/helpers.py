@@ -4,8 +4,7 @@ from pathlib import Path
 
 from hilo_cli.dynamics import build_model
 from hilo_cli.loader import parse_text
-from hilo_cli.objective import build_objective
-from hilo_cli.problem import Problem
+from hilo_cli.problem import Problem, nmpc_parts
 from hilo_cli.spec import parse_spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -16,5 +15,5 @@ def problem_from_text(text: str, base_dir: Path = Path("."), name: str = "test.y
     data, smap = parse_text(text, name)
     spec = parse_spec(data, smap)
     model = build_model(spec.model, smap, base_dir)
-    objective = build_objective(spec.controller, model, smap, base_dir) if spec.controller else None
-    return Problem(base_dir / name, spec, smap, model, objective, "0" * 64)
+    cmodel, objective = nmpc_parts(spec, smap, model, base_dir)
+    return Problem(base_dir / name, spec, smap, model, objective, "0" * 64, cmodel)

@@ -66,8 +66,8 @@ def test_solver_failure_stops_and_is_never_reported_as_success(tmp_path):
     s = json.loads((tmp_path / "f" / "summary.json").read_text())
     assert s["success"] is False and s["status"] == "solver_failure"
     assert s["steps_completed"] == 0 and s["solver_failures"] == 1
-    assert s["steps"][0]["status"] in ("Infeasible_Problem_Detected", "Restoration_Failed",
-                                       "Maximum_Iterations_Exceeded")
+    assert s["steps"][0]["success"] is False
+    assert s["steps"][0]["status"] not in ("", "Solve_Succeeded", "unknown")
 
 
 def test_solver_failure_can_continue(tmp_path):

@@ -105,15 +105,38 @@ def check_expr_or_number(v: Any) -> Any:
     raise PydanticCustomError("expr", "expected a number or an expression string, got {got}", {"got": repr(v)})
 
 
+_TABLE_KEYS = {"table", "column", "over"}
+
+
+def check_ref(v: Any) -> Any:
+    """A reference: a number, an expression, or {table: file.csv, column: name, over: t | <path variable>}."""
+    if isinstance(v, dict):
+        if not {"table", "column"} <= set(v) or not set(v) <= _TABLE_KEYS:
+            raise PydanticCustomError("ref", "a reference table is written {{table: file.csv, column: name}} "
+                                      "(optionally over: t or the path variable), got {got}", {"got": repr(v)})
+        if not all(isinstance(v[k], str) for k in v):
+            raise PydanticCustomError("ref", "table, column and over are strings, got {got}", {"got": repr(v)})
+        return v
+    return check_expr_or_number(v)
+
+
 def check_refs(v: Any) -> Any:
     if isinstance(v, list):
         if not v:
             raise PydanticCustomError("expr", "the list of references is empty", {})
-        return [check_expr_or_number(x) for x in v]
-    return check_expr_or_number(v)
+        return [check_ref(x) for x in v]
+    return check_ref(v)
 
 
-EXPR_OR_NUMBER_SCHEMA = {"anyOf": [{"type": "number"}, {"type": "string"}]}
+TABLE_SCHEMA = {"type": "object", "additionalProperties": False, "required": ["table", "column"],
+                "properties": {
+                    "table": {"type": "string", "description": "CSV file with a header row, relative to the "
+                                                               "spec's folder; its first column is the abscissa."},
+                    "column": {"type": "string", "description": "The column holding the reference values."},
+                    "over": {"type": "string", "description": "What the first column is: t (time, the default) "
+                                                              "or the path variable; values are interpolated "
+                                                              "linearly and held beyond the ends."}}}
+EXPR_OR_NUMBER_SCHEMA = {"anyOf": [{"type": "number"}, {"type": "string"}, TABLE_SCHEMA]}
 Refs = Annotated[Any, BeforeValidator(check_refs), WithJsonSchema(
     {"anyOf": [EXPR_OR_NUMBER_SCHEMA, {"type": "array", "items": EXPR_OR_NUMBER_SCHEMA}]})]
 

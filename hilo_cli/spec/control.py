@@ -1,13 +1,13 @@
-"""Spec models of the `controller:` section."""
+"""Spec models of the `controller:` section: NMPC, linear MPC, LQR and PID."""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, model_validator
+from pydantic import BeforeValidator, Field, WithJsonSchema, model_validator
 from pydantic_core import PydanticCustomError
 
-from hilo_cli.spec.base import Matrix, Refs, Strict
+from hilo_cli.spec.base import MATRIX_SCHEMA, Matrix, Refs, Strict, check_expr_or_number, check_matrix
 
 
 class CostTerm(Strict):
@@ -16,11 +16,14 @@ class CostTerm(Strict):
     var: str | None = Field(None, description="One state, input, output or intermediate name.")
     vars: list[str] | None = Field(None, description="Several names, weighted together (weight may then be a "
                                    "full matrix).")
-    ref: Refs = Field(0.0, description="Reference: a number or an expression (per variable, a list). Default: 0.")
+    ref: Refs = Field(0.0, description="Reference: a number, an expression of time t, parameters or the path "
+                                       "variable (e.g. '30 - 14*cos(t)'), or a table {table: file.csv, column: "
+                                       "name, over: t}; per variable, a list. Default: 0.")
     weight: Matrix = Field(1.0, description="Weight: a number, a list (diagonal) or a full matrix over vars. "
                                             "Default: 1.")
-    expr: str | None = Field(None, description="A general cost expression added as it is, e.g. '0.1*a^2'. "
-                                               "Use instead of var/vars.")
+    expr: str | None = Field(None, description="A general cost expression added as it is, e.g. '0.1*a^2' (in "
+                                               "stage costs also 'dt', the length of the interval). Use instead "
+                                               "of var/vars.")
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -34,15 +37,82 @@ class CostTerm(Strict):
         return self
 
 
+class Soft(Strict):
+    """A slack that lets a constraint be violated at a price: weight*s^2 + linear_weight*s, 0 <= s <= max."""
+
+    weight: float = Field(100.0, ge=0, description="Quadratic weight on the slack. Default: 100.")
+    linear_weight: float = Field(1000.0, ge=0, description="Linear weight on the slack; above the constraint's "
+                                 "multiplier it makes the penalty exact, so the slack is zero whenever the hard "
+                                 "problem is feasible. Default: 1000.")
+    max: float | None = Field(None, gt=0, description="Largest violation allowed. Default: unbounded.")
+
+
+def _soft(v: Any) -> Any:
+    return {} if v is True else (None if v is False else v)
+
+
+class Constraint(Strict):
+    """A constraint with options; a plain string is the same as {expr: string}."""
+
+    expr: str = Field(description="A comparison, e.g. 'px^2 + py^2 <= 100' or '-1 <= a*v <= 1'.")
+    soft: Annotated[Soft | None, BeforeValidator(_soft)] = Field(
+        None, description="Make the constraint soft: true (default weights) or {weight, linear_weight, max}. "
+                          "Default: hard.")
+
+
+def _constraint(v: Any) -> Any:
+    if isinstance(v, str):
+        return {"expr": v}
+    if v is True or v is False:
+        raise PydanticCustomError("constraint", "a constraint is a string or {expr: ..., soft: {...}}", {})
+    return v
+
+
+Constraints = list[Annotated[Constraint, BeforeValidator(_constraint)]]
+
+
 class Solver(Strict):
     """The NLP solver and its options."""
 
-    name: Literal["ipopt"] = Field("ipopt", description="NLP solver. Default: ipopt.")
+    name: Literal["ipopt", "fatrop", "sqpmethod"] = Field(
+        "ipopt", description="ipopt (interior point; the most robust), fatrop (interior point exploiting the "
+                             "optimal-control structure) or sqpmethod (CasADi's SQP with the QP solver qpsol; the "
+                             "fastest on small smooth problems, and the one that compiles). Default: ipopt.")
+    qpsol: Literal["qrqp", "qpoases"] = Field(
+        "qrqp", description="QP solver inside sqpmethod: qrqp (active set, compiles) or qpoases. "
+                            "Default: qrqp.")
     options: dict[str, float | int | str | bool] = Field(
         default_factory=dict, description="Options passed to the solver as they are, e.g. {tol: 1e-8, "
                                           "max_iter: 200}. Default: none.")
+    tol: float = Field(1e-8, gt=0, description="Convergence tolerance (optimality and feasibility). Default: 1e-8.")
+    max_iter: int = Field(100, ge=1, description="Iteration limit per solve. Default: 100.")
     expand: bool = Field(True, description="Expand the problem to scalar form (faster for small problems). "
                                            "Default: true.")
+    compile: bool = Field(False, description="Generate C for the whole solver step, compile it with the system "
+                                             "compiler (cached by a hash of the problem) and call it once per "
+                                             "sample. sqpmethod only. Default: false.")
+
+
+class PathVariable(Strict):
+    """A virtual path state theta with dtheta/dt = speed, chosen by the controller (path following)."""
+
+    name: str = Field("theta", description="Name of the path variable, usable in references. Default: theta.")
+    start: float = Field(0.0, description="Value at the start of the run. Default: 0.")
+    end: float | None = Field(None, description="Upper bound of the path variable (the end of the path). "
+                                                "Default: none.")
+    speed_min: float = Field(0.0, description="Lower bound of the path speed u_pf (> 0 forces progress). "
+                                              "Default: 0.")
+    speed_max: float | None = Field(None, description="Upper bound of the path speed. Default: none.")
+    speed_ref: float | None = Field(None, description="A path speed to track, with speed_weight. Default: none.")
+    speed_weight: float = Field(0.0, ge=0, description="Weight of (u_pf - speed_ref)^2 in the stage cost. "
+                                                       "Default: 0.")
+
+
+class FreeDt(Strict):
+    """Sampling intervals as decision variables (minimum-time and optimal-sampling problems)."""
+
+    min: float = Field(gt=0, description="Smallest interval in seconds.")
+    max: float = Field(gt=0, description="Largest interval in seconds.")
 
 
 class NMPC(Strict):
@@ -50,14 +120,111 @@ class NMPC(Strict):
 
     type: Literal["nmpc"] = Field(description="The controller type.")
     horizon: int = Field(20, ge=1, le=10000, description="Prediction horizon N in steps of model.dt. Default: 20.")
+    control_horizon: int | None = Field(None, ge=1, description="Control horizon Nc <= N: the input is held "
+                                        "constant from step Nc-1 on. Default: N.")
     stage_cost: list[CostTerm] = Field(default_factory=list, description="Terms of the stage cost l, summed "
                                        "over the steps k = 0..N-1 of the horizon. Default: none.")
     terminal_cost: list[CostTerm] = Field(default_factory=list, description="Terms of the terminal cost e at "
                                           "step N. Default: none.")
-    constraints: list[str] = Field(default_factory=list, description="Nonlinear path constraints, e.g. "
-                                   "'px^2 + py^2 <= 100' or '-1 <= a*v <= 1', imposed at every step. Default: none.")
-    terminal_constraints: list[str] = Field(default_factory=list, description="Constraints at the end of the "
-                                            "horizon on states and outputs. Default: none.")
-    solver: Solver = Field(default_factory=Solver, description="Solver settings. Default: IPOPT, quiet.")
+    constraints: Constraints = Field(default_factory=list, description="Path constraints: strings such as "
+                                     "'px^2 + py^2 <= 100' or '-1 <= a*v <= 1', or {expr, soft}. Those with "
+                                     "inputs hold at k = 0..N-1, those without at k = 1..N. Default: none.")
+    terminal_constraints: Constraints = Field(default_factory=list, description="Constraints at the end of "
+                                              "the horizon on states and outputs. Default: none.")
+    path: PathVariable | None = Field(None, description="Path following: a virtual path variable and its speed. "
+                                                        "Default: none.")
+    free_dt: FreeDt | None = Field(None, description="Optimize the sampling intervals within bounds; the plant "
+                                                     "then runs with the first optimized interval. Default: "
+                                                     "fixed model.dt.")
+    solver: Solver = Field(default_factory=Solver, description="Solver settings.")
     warm_start: bool = Field(True, description="Start each solve from the previous solution (primal and dual, "
                                                "shifted by one step). Default: true.")
+
+    @model_validator(mode="after")
+    def _horizons(self):
+        if self.control_horizon is not None and self.control_horizon > self.horizon:
+            raise PydanticCustomError("horizon", "control_horizon ({nc}) may not exceed horizon ({n})",
+                                      {"nc": self.control_horizon, "n": self.horizon})
+        if self.free_dt is not None and self.free_dt.min > self.free_dt.max:
+            raise PydanticCustomError("free_dt", "free_dt.min is above free_dt.max", {})
+        return self
+
+
+def _weight_or_dare(v: Any) -> Any:
+    return v if v == "dare" else check_matrix(v)
+
+
+TerminalWeight = Annotated[Any, BeforeValidator(_weight_or_dare), WithJsonSchema(
+    {"anyOf": [{"const": "dare"}, MATRIX_SCHEMA]})]
+
+
+class QPSolver(Strict):
+    """The QP solver of linear MPC."""
+
+    name: Literal["qpoases", "osqp", "daqp", "hpipm", "qrqp"] = Field(
+        "daqp", description="CasADi conic solver. Default: daqp (a dual active-set method, exact).")
+    options: dict[str, float | int | str | bool] = Field(default_factory=dict, description="Options passed to "
+                                                         "the solver as they are. Default: none.")
+
+
+class LinearPoint(Strict):
+    x_ref: dict[str, float] = Field(default_factory=dict, description="State set point by name; the model is "
+                                    "linearized here if it is nonlinear (it must be an equilibrium). Default: 0.")
+    u_ref: dict[str, float] = Field(default_factory=dict, description="Input at the set point by name. "
+                                    "Default: 0.")
+
+
+class LMPC(LinearPoint):
+    """Linear MPC: a QP over the horizon of a linear (or linearized, zero-order-hold discretized) model."""
+
+    type: Literal["lmpc"] = Field(description="The controller type.")
+    horizon: int = Field(20, ge=1, le=10000, description="Prediction horizon N. Default: 20.")
+    Q: Matrix = Field(1.0, description="State weight (n_x by n_x, a diagonal or a number). Default: 1.")
+    R: Matrix = Field(1.0, description="Input weight (n_u by n_u, a diagonal or a number). Default: 1.")
+    P: TerminalWeight = Field("dare", description="Terminal weight: a matrix, or 'dare' for the solution of the "
+                                                  "discrete algebraic Riccati equation. Default: dare.")
+    solver: QPSolver = Field(default_factory=QPSolver, description="QP solver settings.")
+
+
+class LQR(LinearPoint):
+    """Linear-quadratic regulator u = u_ref - K (x - x_ref), infinite or finite horizon."""
+
+    type: Literal["lqr"] = Field(description="The controller type.")
+    Q: Matrix = Field(1.0, description="State weight. Default: 1.")
+    R: Matrix = Field(1.0, description="Input weight. Default: 1.")
+    riccati: Literal["discrete", "continuous"] = Field(
+        "discrete", description="discrete: the gain of the model sampled at dt (DARE); continuous: the gain of the "
+                                "continuous model (CARE), applied with a zero-order hold. Default: discrete.")
+    horizon: int | None = Field(None, ge=1, description="Finite horizon N: time-varying gains from the backward "
+                                                        "Riccati recursion, K_k applied at step k; the run may "
+                                                        "have at most N steps. Default: infinite horizon.")
+    P: Matrix | None = Field(None, description="Terminal weight of the finite horizon. Default: Q.")
+
+
+class PID(Strict):
+    """A discrete PID loop from one measured variable to one input, with output limits and anti-windup."""
+
+    type: Literal["pid"] = Field(description="The controller type.")
+    measure: str = Field(description="The controlled variable: a state or an output.")
+    input: str = Field(description="The input it acts on; other inputs stay at 0 (or their bound).")
+    setpoint: Annotated[Any, BeforeValidator(check_expr_or_number), WithJsonSchema(
+        {"anyOf": [{"type": "number"}, {"type": "string"}]})] = Field(
+        description="Set point: a number or an expression of time t.")
+    kp: float = Field(description="Proportional gain.")
+    ki: float = Field(0.0, description="Integral gain (per second). Default: 0.")
+    kd: float = Field(0.0, description="Derivative gain (seconds). Default: 0.")
+    derivative_filter: float = Field(0.0, ge=0, description="Time constant of a first-order filter on the "
+                                                            "derivative, in seconds. Default: 0 (none).")
+    bias: float = Field(0.0, description="Input added to the PID action (feed-forward). Default: 0.")
+    u_min: float | None = Field(None, description="Lower output limit. Default: the input's min.")
+    u_max: float | None = Field(None, description="Upper output limit. Default: the input's max.")
+    anti_windup: Literal["clamping", "back_calculation", "none"] = Field(
+        "clamping", description="clamping: the integral stops while the output saturates in the direction of "
+                                "the error; back_calculation: the integral is driven back by the saturation "
+                                "excess over tracking_time. Default: clamping.")
+    tracking_time: float | None = Field(None, gt=0, description="Back-calculation time constant in seconds. "
+                                        "Default: sqrt(Ti*Td), or Ti without derivative action.")
+
+
+Controller = Annotated[Union[NMPC, LMPC, LQR, PID], Field(discriminator="type")]
+CONTROLLER_TYPES = ("nmpc", "lmpc", "lqr", "pid")

@@ -9,7 +9,7 @@ from pydantic import BaseModel, Field, ValidationError
 from hilo_cli import FORMAT_VERSION
 from hilo_cli.errors import Location, SpecError, SpecErrors, dotted, suggest
 from hilo_cli.loader import SourceMap
-from hilo_cli.spec.control import NMPC
+from hilo_cli.spec.control import CONTROLLER_TYPES, Controller
 from hilo_cli.spec.base import Strict
 from hilo_cli.spec.model import Model
 
@@ -40,8 +40,9 @@ class Spec(Strict):
                       description="Problem name; results go to results/<name>/.")
     description: str = Field("", description="Free text. Default: empty.")
     model: Model = Field(description="The dynamic model.")
-    controller: NMPC | None = Field(None, description="The controller. Default: none (open-loop simulation with "
-                                                      "zero inputs).")
+    controller: Controller | None = Field(None, description="The controller, chosen by its type: nmpc, lmpc, "
+                                                            "lqr or pid. Default: none (open-loop simulation "
+                                                            "with zero inputs).")
     simulation: Simulation = Field(default_factory=Simulation, description="Closed-loop settings.")
 
 
@@ -53,10 +54,12 @@ _TYPE_WORDS = {
 }
 
 
-def _fields_at(model: type[BaseModel], loc: tuple) -> list[str]:
-    """The field names allowed at ``loc`` inside ``model`` (for 'did you mean')."""
+def _fields_at(model: type[BaseModel], loc: tuple, tag: str | None = None) -> list[str]:
+    """The field names allowed at ``loc`` inside ``model`` (for 'did you mean'); ``tag`` picks the member of
+    the controller union."""
     cur: Any = model
     for part in loc:
+        cur = _pick(cur, tag)
         if isinstance(cur, type) and issubclass(cur, BaseModel):
             if isinstance(part, str) and part in cur.model_fields:
                 cur = cur.model_fields[part].annotation
@@ -68,9 +71,22 @@ def _fields_at(model: type[BaseModel], loc: tuple) -> list[str]:
             cur = _unwrap(args[-1])
             continue
         return []
+    cur = _pick(cur, tag)
     if isinstance(cur, type) and issubclass(cur, BaseModel):
         return list(cur.model_fields)
     return []
+
+
+def _pick(tp: Any, tag: str | None) -> Any:
+    import typing
+
+    members = [a for a in typing.get_args(tp) if isinstance(a, type) and issubclass(a, BaseModel)]
+    if len(members) > 1:
+        for m in members:
+            lit = m.model_fields.get("type")
+            if lit is not None and tag in typing.get_args(lit.annotation):
+                return m
+    return tp
 
 
 def _unwrap(tp: Any) -> Any:
@@ -89,15 +105,26 @@ def _unwrap(tp: Any) -> Any:
         return tp
 
 
-def _one(err: dict, smap: SourceMap) -> SpecError:
+def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
     loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    if len(loc) > 1 and loc[0] == "controller" and loc[1] in CONTROLLER_TYPES:
+        loc = loc[:1] + loc[2:]  # pydantic names the union member; the user wrote no such key
     typ = err["type"]
     got = err.get("input")
+    if typ in ("union_tag_invalid", "union_tag_not_found"):
+        kinds = ", ".join(CONTROLLER_TYPES)
+        if typ == "union_tag_not_found":
+            return SpecError(f"missing the controller type; one of {kinds}", smap.locate(loc), dotted(loc),
+                             hint="add 'type: nmpc' (or lmpc, lqr, pid)")
+        bad = err.get("ctx", {}).get("tag")
+        return SpecError(f"unknown controller type '{bad}'; expected one of {kinds}",
+                         smap.locate(loc + ("type",)), dotted(loc + ("type",)), hint=suggest(str(bad), CONTROLLER_TYPES))
     if typ == "extra_forbidden":
         key = loc[-1]
-        hint = suggest(str(key), _fields_at(Spec, loc[:-1]))
+        allowed = _fields_at(Spec, loc[:-1], tag)
+        hint = suggest(str(key), allowed)
         return SpecError(f"unknown key '{key}'", smap.locate(loc, key=True), dotted(loc),
-                         hint=hint or f"allowed here: {', '.join(_fields_at(Spec, loc[:-1])) or 'nothing'}")
+                         hint=hint or f"allowed here: {', '.join(allowed) or 'nothing'}")
     if typ == "missing":
         return SpecError(f"missing required key '{loc[-1]}'", smap.locate(loc[:-1]), dotted(loc[:-1]),
                          hint=f"add '{loc[-1]}:' here")
@@ -130,6 +157,8 @@ def parse_spec(data: Any, smap: SourceMap) -> Spec:
     try:
         return Spec.model_validate(data)
     except ValidationError as e:
-        errors = [_one(err, smap) for err in e.errors(include_url=False)]
+        ctrl = data.get("controller")
+        tag = ctrl.get("type") if isinstance(ctrl, dict) else None
+        errors = [_one(err, smap, tag) for err in e.errors(include_url=False)]
         errors.sort(key=lambda x: ((x.location.line or 0), (x.location.column or 0)) if x.location else (0, 0))
         raise (errors[0] if len(errors) == 1 else SpecErrors(errors)) from None

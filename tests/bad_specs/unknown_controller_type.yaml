@@ -8,5 +8,5 @@ model:
     dx/dt = v
     dv/dt = a
 controller:
-  type: lmpc
+  type: mpc
   stage_cost: [{var: v}]

@@ -1,0 +1,87 @@
+"""One compiled C function per sample: the whole solver call (CasADi's sqpmethod with qrqp) generated as C,
+compiled with the system compiler, cached by a hash of the source, and called through a buffer so that a
+step costs no Python marshalling. It also returns the KKT residuals, from which success is judged."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hilo_cli.ocp import Transcription
+
+BIG = 1e20  # infinite bounds in the residual computation
+
+
+def cache_dir() -> Path:
+    base = os.environ.get("HILO_CACHE") or os.path.join(os.environ.get("XDG_CACHE_HOME") or
+                                                        os.path.expanduser("~/.cache"), "hilo")
+    return Path(base)
+
+
+def _kkt(tr: Transcription):
+    nlp = tr.nlp
+    x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
+    lam_x, lam_g = ca.MX.sym("lam_x", x.shape[0]), ca.MX.sym("lam_g", g.shape[0])
+    grad = ca.gradient(f, x) + ca.mtimes(ca.jacobian(g, x).T, lam_g) + lam_x
+    lbg, ubg = np.clip(tr.lbg, -BIG, BIG), np.clip(tr.ubg, -BIG, BIG)
+    lbw, ubw = np.clip(tr.lbw, -BIG, BIG), np.clip(tr.ubw, -BIG, BIG)
+    viol = ca.vertcat(lbg - g, g - ubg, lbw - x, x - ubw, 0)
+    return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol)])
+
+
+def compile_step(solver: ca.Function, tr: Transcription, tol: float):
+    nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
+    w0, lw0, lg0, P = (ca.MX.sym(n, k) for n, k in (("w0", nw), ("lw0", nw), ("lg0", ng), ("p", npar)))
+    sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=P, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    du, pr = _kkt(tr)(sol["x"], P, sol["lam_x"], sol["lam_g"])
+    step = ca.Function("hilo_step", [w0, lw0, lg0, P], [sol["x"], sol["lam_x"], sol["lam_g"], sol["f"], du, pr])
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("hilo_step.c", {"with_header": False})
+        cg.add(step)
+        cg.generate(tmp + os.sep)
+        source = Path(tmp, "hilo_step.c").read_text()
+    digest = hashlib.sha256(source.encode()).hexdigest()[:24]
+    folder = cache_dir() / digest
+    lib = folder / "hilo_step.so"
+    if not lib.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "hilo_step.c").write_text(source)
+        cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+        if cc is None:
+            raise RuntimeError("solver.compile needs a C compiler (gcc or cc) on PATH")
+        part = folder / f"hilo_step.{os.getpid()}.so"
+        subprocess.run([cc, "-O3", "-march=native", "-fPIC", "-shared", str(folder / "hilo_step.c"), "-o", str(part),
+                        "-lm"], check=True, capture_output=True)
+        os.replace(part, lib)  # atomic: a parallel run never loads a half-written library
+    fn = ca.external("hilo_step", str(lib))
+    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1), max(100 * tol, 1e-6))
+
+
+class BufferedStep:
+    """Calls a compiled function through CasADi's buffer interface (no per-call conversion of arguments)."""
+
+    def __init__(self, fn: ca.Function, in_sizes, out_sizes, accept: float):
+        self.fn = fn
+        self.args = [np.zeros(n) for n in in_sizes]
+        self.res = [np.zeros(n) for n in out_sizes]
+        self.buf, self.trigger = fn.buffer()
+        for i, a in enumerate(self.args):
+            self.buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self.buf.set_res(i, memoryview(r))
+        self.accept = accept
+
+    def __call__(self, w0, lw0, lg0, p):
+        for a, v in zip(self.args, (w0, lw0, lg0, p)):
+            a[:] = v
+        self.trigger()
+        w, lw, lg, f, du, pr = self.res
+        ok = bool(du[0] <= self.accept and pr[0] <= self.accept)
+        return w.copy(), lw.copy(), lg.copy(), float(f[0]), ok, -1
