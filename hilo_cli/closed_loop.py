@@ -159,7 +159,7 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
             X.append(x)
             DT.append(dt)
             Z.append(plant.z.copy() if m.nz else np.zeros(0))
-            t += dt
+            t = t + dt if info is not None and info.dt is not None else (k + 1) * m.dt
             if not np.all(np.isfinite(x)):
                 status, message = "simulation_failure", f"the plant state is not finite after step {k}"
                 break
@@ -178,7 +178,8 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
     if ref_names and R:
         Rm = np.array(R[:n])
         refs = {name: Rm[:, i] for i, name in enumerate(ref_names)}
-    times = np.concatenate([[0.0], np.cumsum(DT[:n])])
+    fixed = all(d == m.dt for d in DT[:n])
+    times = np.arange(n + 1) * m.dt if fixed else np.concatenate([[0.0], np.cumsum(DT[:n])])
     return LoopResult(t=times, X=X, U=np.array(U).reshape(n, m.nu), Y=np.array(Y).reshape(n + 1, len(m.outputs)),
                       Z=Z, refs=refs, dt=np.array(DT[:n]), extra={k: np.array(v[:n]) for k, v in extra.items()},
                       infos=infos, steps_requested=sim.steps, status=status, message=message, setup_time=setup)

@@ -47,6 +47,9 @@ def solver_options(ctrl, tr: Transcription) -> tuple[str, dict]:
     plugin: dict = {}
     if s.name == "ipopt":
         plugin = {"print_level": 0, "sb": "yes", "tol": s.tol, "max_iter": s.max_iter, "bound_relax_factor": 0.0}
+        if ctrl.warm_start:
+            plugin.update({"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
+                           "warm_start_mult_bound_push": 1e-9, "mu_init": 1e-5})
     elif s.name == "fatrop":
         opts.update({"structure_detection": "auto", "equality": tr.equality})
         plugin = {"print_level": 0, "tol": s.tol, "max_iter": s.max_iter}
@@ -125,6 +128,8 @@ class NMPC:
         if tr.slack_idx:
             extra["max_slack"] = float(max(np.max(w[i], initial=0.0) for i in tr.slack_idx))
         dt = float(w[tr.dt_idx[0]]) if len(tr.dt_idx) else None
+        if dt is not None:
+            extra["horizon_time"] = float(np.sum(w[tr.dt_idx]))
         return u_full[:self.plant_nu], SolveInfo(ok, status, iters, elapsed, f, dt, extra)
 
     def predicted_states(self) -> np.ndarray:

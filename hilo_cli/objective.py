@@ -149,8 +149,12 @@ def _constraints(items, model, env, smap, path, terminal: bool) -> Constraints:
 
 
 def build_objective(ctrl, model: DynamicModel, smap: SourceMap, base_dir: Path,
-                    extra_stage_cost=None) -> ControlObjective:
+                    extra_stage_cost=None, clamp=None) -> ControlObjective:
+    """``clamp`` = (symbol, expression): what costs and constraints see instead of the symbol (the path
+    variable held at the end of the path)."""
     env = model.env()
+    if clamp is not None:
+        env = {k: ca.substitute(ca.SX(v), clamp[0], clamp[1]) for k, v in env.items()}
     stage_env = {**env, "dt": DT}
     l = _cost(ctrl.stage_cost, model, stage_env, smap, ("controller", "stage_cost"), base_dir, False)
     if extra_stage_cost is not None:

@@ -1,8 +1,10 @@
 """Builder: path following augments the controller's model with a virtual path state and its speed.
 
 theta' = u_pf (continuous) or theta(k+1) = theta + dt*u_pf (discrete), theta(0) = path.start,
-speed_min <= u_pf <= speed_max, theta <= path.end. References written in theta then follow the path at the
-pace the controller chooses; an optional speed_weight*(u_pf - speed_ref)^2 joins the stage cost.
+speed_min <= u_pf <= speed_max. References written in theta then follow the path at the pace the
+controller chooses; past path.end they see min(theta, end), so the path's last point holds (a hard bound on
+theta would make speed_min infeasible there). An optional speed_weight*(u_pf - speed_ref)^2 joins the
+stage cost.
 """
 
 from __future__ import annotations
@@ -17,8 +19,8 @@ from hilo_cli.errors import SpecError
 from hilo_cli.loader import SourceMap
 
 
-def augment(model: DynamicModel, path, smap: SourceMap) -> tuple[DynamicModel, ca.SX]:
-    """The augmented model and the extra stage cost (in its symbols)."""
+def augment(model: DynamicModel, path, smap: SourceMap) -> tuple[DynamicModel, ca.SX, tuple | None]:
+    """The augmented model, the extra stage cost (in its symbols) and the clamp of theta at the end."""
     name = path.name
     speed = f"{name}_speed"
     where = smap.locate(("controller", "path", "name"))
@@ -42,7 +44,7 @@ def augment(model: DynamicModel, path, smap: SourceMap) -> tuple[DynamicModel, c
         raise SpecError("speed_min is above speed_max", smap.locate(("controller", "path", "speed_min")),
                         "controller.path.speed_min")
     bounds = {
-        "x": (np.append(model.bounds["x"][0], -np.inf), np.append(model.bounds["x"][1], hi)),
+        "x": (np.append(model.bounds["x"][0], -np.inf), np.append(model.bounds["x"][1], np.inf)),
         "u": (np.append(model.bounds["u"][0], path.speed_min), np.append(model.bounds["u"][1], umax)),
         "z": model.bounds["z"],
     }
@@ -59,4 +61,5 @@ def augment(model: DynamicModel, path, smap: SourceMap) -> tuple[DynamicModel, c
     elif path.speed_ref is not None:
         raise SpecError("speed_ref needs a positive speed_weight", smap.locate(("controller", "path", "speed_ref")),
                         "controller.path.speed_ref")
-    return aug, extra
+    clamp = None if path.end is None else (theta, ca.fmin(theta, path.end))
+    return aug, extra, clamp

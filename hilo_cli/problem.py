@@ -52,9 +52,9 @@ def nmpc_parts(spec: Spec, smap: SourceMap, model: DynamicModel, base: Path):
     if ctrl.free_dt is not None and model.time == "discrete":
         raise SpecError("free_dt needs a continuous-time model (a discrete model has its own step)",
                         smap.locate(("controller", "free_dt")), "controller.free_dt")
-    extra = None
+    extra = clamp = None
     if ctrl.path is not None:
         from hilo_cli.path_following import augment
 
-        model, extra = augment(model, ctrl.path, smap)
-    return model, build_objective(ctrl, model, smap, base, extra)
+        model, extra, clamp = augment(model, ctrl.path, smap)
+    return model, build_objective(ctrl, model, smap, base, extra, clamp)

@@ -85,7 +85,7 @@ class Solver(Strict):
         default_factory=dict, description="Options passed to the solver as they are, e.g. {tol: 1e-8, "
                                           "max_iter: 200}. Default: none.")
     tol: float = Field(1e-8, gt=0, description="Convergence tolerance (optimality and feasibility). Default: 1e-8.")
-    max_iter: int = Field(100, ge=1, description="Iteration limit per solve. Default: 100.")
+    max_iter: int = Field(500, ge=1, description="Iteration limit per solve. Default: 500.")
     expand: bool = Field(True, description="Expand the problem to scalar form (faster for small problems). "
                                            "Default: true.")
     compile: bool = Field(False, description="Generate C for the whole solver step, compile it with the system "
@@ -98,7 +98,8 @@ class PathVariable(Strict):
 
     name: str = Field("theta", description="Name of the path variable, usable in references. Default: theta.")
     start: float = Field(0.0, description="Value at the start of the run. Default: 0.")
-    end: float | None = Field(None, description="Upper bound of the path variable (the end of the path). "
+    end: float | None = Field(None, description="The end of the path: beyond it references hold their value "
+                                                "at end (the path variable itself runs on). "
                                                 "Default: none.")
     speed_min: float = Field(0.0, description="Lower bound of the path speed u_pf (> 0 forces progress). "
                                               "Default: 0.")
