@@ -14,6 +14,8 @@ from hilo_cli.spec import Spec
 SHORTHANDS = {
     "#/$defs/Constraint": {"type": "string", "description": "A constraint as a comparison, e.g. 'x <= 1'."},
     "#/$defs/Soft": {"type": "boolean", "description": "true: soft with the default weights."},
+    "#/$defs/Parameter": {"type": "number", "description": "The parameter's value."},
+    "#/$defs/Variable": {"type": "null", "description": "Nothing but the name: no unit, label or bounds."},
 }
 
 
