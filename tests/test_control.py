@@ -1,0 +1,308 @@
+"""Control formulations against independent references: python-control's LQR, an exact QP, analytic
+steady states and optimal times, and cross-checks between solvers."""
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from scipy.optimize import lsq_linear
+
+from hilo_cli.closed_loop import run_closed_loop
+from hilo_cli.controllers import make_controller
+from hilo_cli.problem import load_problem
+from helpers import PROBLEMS, problem_from_text
+
+A = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, -0.1, 0.95]])
+B = np.array([[0.0, 0.01], [0.1, 0.0], [0.02, 0.1]])
+Q = np.diag([2.0, 1.0, 0.5])
+R = np.array([[0.3, 0.05], [0.05, 0.2]])
+
+
+def rows(M):
+    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in np.atleast_2d(M)) + "]"
+
+
+def linear_spec(controller: str, bounds: str = "") -> str:
+    return f"""hilo: 1
+name: lin
+model:
+  time: discrete
+  dt: 0.1
+  states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
+  inputs: {{u1: {{{bounds}}}, u2: {{}}}}
+  linear:
+    A: {rows(A)}
+    B: {rows(B)}
+controller:
+{controller}
+"""
+
+
+LMPC = f"""  type: lmpc
+  horizon: 10
+  Q: {rows(Q)}
+  R: {rows(R)}
+  P: dare
+  solver: {{name: SOLVER}}"""
+
+
+@pytest.mark.parametrize("solver", ["daqp", "qpoases", "osqp", "qrqp"])
+def test_unconstrained_linear_mpc_is_lqr(solver):
+    K, _, _ = control.dlqr(A, B, Q, R)
+    c = make_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver))))
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        x = rng.normal(size=3)
+        u, info = c.solve(x)
+        assert info.success
+        np.testing.assert_allclose(u, -K @ x, atol=1e-6)
+
+
+def bvls_reference(x0, N, P, lb, ub):
+    """The condensed finite-horizon problem as bounded least squares, solved exactly by scipy's BVLS."""
+    nx, nu = B.shape
+    LQ, LR, LP = sl.cholesky(Q), sl.cholesky(R), sl.cholesky(P)
+    Phi = [np.linalg.matrix_power(A, k) for k in range(N + 1)]
+    M, rhs = [], []
+    for k in range(N + 1):
+        G = np.zeros((nx, N * nu))
+        for j in range(k):
+            G[:, j * nu:(j + 1) * nu] = Phi[k - 1 - j] @ B
+        L = LP if k == N else LQ
+        M.append(L @ G)
+        rhs.append(-L @ Phi[k] @ x0)
+    for j in range(N):
+        G = np.zeros((nu, N * nu))
+        G[:, j * nu:(j + 1) * nu] = LR
+        M.append(G)
+        rhs.append(np.zeros(nu))
+    res = lsq_linear(np.vstack(M), np.concatenate(rhs), bounds=(np.tile(lb, N), np.tile(ub, N)), method="bvls",
+                     tol=1e-14)
+    return res.x.reshape(N, nu)
+
+
+@pytest.mark.parametrize("solver", ["daqp", "qpoases"])
+def test_linear_mpc_with_active_bounds_equals_exact_qp(solver):
+    _, P, _ = control.dlqr(A, B, Q, R)
+    c = make_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver), "min: -0.4, max: 0.3")))
+    lb, ub = np.array([-0.4, -np.inf]), np.array([0.3, np.inf])
+    for x0 in ([3.0, -1.0, 2.0], [-2.5, 0.5, -1.0]):
+        c.last = None
+        u, info = c.solve(np.array(x0))
+        assert info.success
+        ref = bvls_reference(np.array(x0), 10, P, lb, ub)
+        assert np.sum(np.isclose(ref[:, 0], lb[0]) | np.isclose(ref[:, 0], ub[0])) >= 2  # the bounds bind
+        np.testing.assert_allclose(c.predicted_inputs(), ref, atol=1e-6)
+
+
+def test_shipped_linear_mpc_problem():
+    p = load_problem(PROBLEMS / "lmpc_double_integrator.yaml")
+    res = run_closed_loop(p)
+    assert res.success
+    assert np.abs(res.X[-1]).max() < 1e-6
+    assert np.isclose(res.X[:, 1].min(), -0.6, atol=1e-6)  # the speed limit is reached and held
+    assert np.isclose(res.U[0, 0], -0.5)
+    assert np.all(np.abs(res.U) <= 0.5 + 1e-9) and np.all(np.abs(res.X[:, 1]) <= 0.6 + 1e-9)
+
+
+def test_discrete_lqr_gain_equals_python_control():
+    K, _, _ = control.dlqr(A, B, Q, R)
+    c = make_controller(problem_from_text(linear_spec(f"  type: lqr\n  Q: {rows(Q)}\n  R: {rows(R)}")))
+    np.testing.assert_allclose(c.K, K, rtol=1e-8, atol=1e-10)
+
+
+def cartpole_linearization(M=1.0, m=0.2, l=0.5, g=9.81):
+    """The cart-pole of problems/lqr_cartpole.yaml linearized by hand at the upright equilibrium."""
+    Ac = np.array([[0, 0, 1, 0], [0, 0, 0, 1], [0, m * g / M, 0, 0], [0, (M + m) * g / (l * M), 0, 0]])
+    Bc = np.array([[0], [0], [1 / M], [1 / (l * M)]])
+    return Ac, Bc
+
+
+def test_lqr_on_the_linearized_cartpole_equals_python_control():
+    Ac, Bc = cartpole_linearization()
+    Qc, Rc = np.diag([10.0, 10.0, 1.0, 1.0]), np.array([[0.1]])
+    p = load_problem(PROBLEMS / "lqr_cartpole.yaml")
+    sysd = control.c2d(control.ss(Ac, Bc, np.eye(4), 0), 0.02, method="zoh")
+    Kd, _, _ = control.dlqr(sysd.A, sysd.B, Qc, Rc)
+    np.testing.assert_allclose(make_controller(p).K, Kd, rtol=1e-8)
+    p = load_problem(PROBLEMS / "lqr_cartpole.yaml", ["controller.riccati=continuous"])
+    Kc, _, _ = control.lqr(Ac, Bc, Qc, Rc)
+    np.testing.assert_allclose(make_controller(p).K, Kc, rtol=1e-8)
+
+
+def test_lqr_balances_the_nonlinear_cartpole():
+    res = run_closed_loop(load_problem(PROBLEMS / "lqr_cartpole.yaml"))
+    assert res.success
+    np.testing.assert_allclose(res.X[-1], [0, np.pi, 0, 0], atol=1e-3)
+
+
+def test_finite_horizon_lqr_equals_unconstrained_nmpc():
+    from hilo_cli.nmpc import NMPC
+
+    P = np.diag([5.0, 4.0, 3.0])
+    lqr = make_controller(problem_from_text(linear_spec(
+        f"  type: lqr\n  Q: {rows(Q)}\n  R: {rows(R)}\n  horizon: 6\n  P: {rows(P)}").replace(
+        "controller:", "simulation: {steps: 6}\ncontroller:")))
+    nmpc = problem_from_text(linear_spec(f"""  type: nmpc
+  horizon: 6
+  stage_cost:
+    - {{vars: [x1, x2, x3], weight: {rows(Q)}}}
+    - {{vars: [u1, u2], weight: {rows(R)}}}
+  terminal_cost:
+    - {{vars: [x1, x2, x3], weight: {rows(P)}}}"""))
+    mpc = NMPC(nmpc.model, nmpc.objective, nmpc.spec.controller)
+    x = np.array([1.0, -2.0, 0.5])
+    mpc.solve(x)
+    # applying K_0..K_5 to the model reproduces the NMPC's whole optimal input sequence
+    xs, us = x, []
+    for k in range(6):
+        u, _ = lqr.solve(xs)
+        us.append(u)
+        xs = A @ xs + B @ u
+    np.testing.assert_allclose(np.array(us), mpc.predicted_inputs(), atol=1e-6)
+
+
+def fopdt(kp, ki, aw="clamping", steps=300, umax=1.5):
+    return load_problem(PROBLEMS / "pid_fopdt.yaml", [f"controller.kp={kp}", f"controller.ki={ki}",
+                                                       f"controller.anti_windup={aw}", f"simulation.steps={steps}",
+                                                       f"model.inputs.u.max={umax}"])
+
+
+def test_p_control_of_fopdt_has_the_analytic_offset():
+    res = run_closed_loop(fopdt(0.8, 0.0))
+    gain, kp, r = 2.0, 0.8, 1.0
+    assert res.X[-1, 0] == pytest.approx(gain * kp * r / (1 + gain * kp), abs=1e-6)  # e = r / (1 + K kp)
+
+
+def test_pi_control_of_fopdt_has_no_offset_and_anti_windup_helps():
+    res = run_closed_loop(fopdt(0.8, 0.5))
+    assert res.success
+    assert res.X[-1, 0] == pytest.approx(1.0, abs=1e-6)
+    assert np.all(res.U[:, 0] <= 1.5 + 1e-12) and np.all(res.U[:, 0] >= 0)
+    assert res.U[0, 0] == pytest.approx(0.8)  # kp * e with e = 1, before any integral
+    tight = {aw: run_closed_loop(fopdt(3.0, 3.0, aw, umax=0.6)) for aw in ("none", "clamping", "back_calculation")}
+    overshoot = {aw: r.X[:, 0].max() - 1.0 for aw, r in tight.items()}
+    assert overshoot["clamping"] < overshoot["none"] and overshoot["back_calculation"] < overshoot["none"]
+    for r in tight.values():
+        assert r.X[-1, 0] == pytest.approx(1.0, abs=1e-4)
+
+
+def test_soft_constraint_solves_what_is_infeasible_when_hard():
+    hard = run_closed_loop(load_problem(PROBLEMS / "soft_constraint_double_integrator.yaml",
+                                        ["controller.constraints=['vel >= -0.3']"]))
+    assert hard.status == "solver_failure"
+    soft = run_closed_loop(load_problem(PROBLEMS / "soft_constraint_double_integrator.yaml"))
+    assert soft.success
+    slack = soft.extra["max_slack"]
+    assert slack[0] == pytest.approx(0.25, abs=1e-6)  # -0.6 + 0.5*0.1 = -0.55 is the best next speed
+    assert np.all(soft.X[7:, 1] >= -0.3 - 1e-6) and slack[6:].max() < 1e-8
+    assert np.abs(soft.X[-1]).max() < 5e-3
+
+
+def test_soft_constraint_slack_is_zero_when_the_hard_problem_is_feasible():
+    over = ["model.x0={pos: 2, vel: 0}", "simulation.steps=30"]
+    soft = run_closed_loop(load_problem(PROBLEMS / "soft_constraint_double_integrator.yaml", over))
+    hard = run_closed_loop(load_problem(PROBLEMS / "soft_constraint_double_integrator.yaml",
+                                        over + ["controller.constraints=['vel >= -0.3']"]))
+    assert soft.success and hard.success
+    assert soft.extra["max_slack"].max() < 1e-8
+    assert np.isclose(hard.X[:, 1].min(), -0.3, atol=1e-6)  # the constraint is active
+    np.testing.assert_allclose(soft.U, hard.U, atol=1e-6)
+
+
+def test_trajectory_tracking_follows_the_ellipse():
+    res = run_closed_loop(load_problem(PROBLEMS / "bike_trajectory.yaml"))
+    assert res.success
+    err = np.hypot(res.X[:, 0] - (30 - 14 * np.cos(res.t)), res.X[:, 1] - (30 - 16 * np.sin(res.t)))
+    assert err.max() < 5e-3
+
+
+def test_reference_table_gives_the_same_loop_as_the_expression(tmp_path):
+    t = np.linspace(0, 10, 2001)
+    np.savetxt(tmp_path / "ellipse.csv", np.column_stack([t, 30 - 14 * np.cos(t), 30 - 16 * np.sin(t)]),
+               delimiter=",", header="time,px,py", comments="")
+    text = (PROBLEMS / "bike_trajectory.yaml").read_text().replace("steps: 126", "steps: 30")
+    tab = text.replace('ref: ["30 - 14*cos(t)", "30 - 16*sin(t)"]',
+                       'ref: [{table: ellipse.csv, column: px}, {table: ellipse.csv, column: py}]')
+    assert tab.count("ellipse.csv") == 4
+    a = run_closed_loop(problem_from_text(text))
+    b = run_closed_loop(problem_from_text(tab, base_dir=tmp_path))
+    np.testing.assert_allclose(a.X, b.X, atol=2e-3)  # linear interpolation on a 5 ms grid
+    np.testing.assert_allclose(b.refs["ref_px"], 30 - 14 * np.cos(b.t[:-1]), atol=1e-4)
+
+
+def test_path_following_reaches_the_end_of_the_path():
+    res = run_closed_loop(load_problem(PROBLEMS / "bike_path_following.yaml"))
+    assert res.success
+    theta = res.extra["theta"]
+    assert np.all(np.diff(theta) >= 0.1 * 0.05 - 1e-9)  # the path speed stays above speed_min
+    end = np.argmax(theta >= 2 * np.pi)
+    assert end > 0  # the end of the path is reached
+    th = np.minimum(theta, 2 * np.pi)
+    err = np.hypot(res.X[:-1, 0] - (30 - 14 * np.cos(th)), res.X[:-1, 1] - (30 - 16 * np.sin(th)))
+    assert err[:end].max() < 0.2  # tracking error while on the path
+    assert np.hypot(res.X[-1, 0] - 16, res.X[-1, 1] - 30) < 1e-2  # and the car stops at its end point
+    assert np.median(res.extra["theta_speed"][20:end]) == pytest.approx(1.0, abs=0.05)  # near speed_ref
+
+
+def test_minimum_time_problem_finds_the_analytic_optimum():
+    res = run_closed_loop(load_problem(PROBLEMS / "min_time_double_integrator.yaml"))
+    assert res.success
+    # bang-bang: T = 2 sqrt(d / a) = 4 s; elapsed time plus predicted remaining time stays there
+    np.testing.assert_allclose(res.t[:-1] + res.extra["horizon_time"], 4.0, atol=1e-5)
+    assert res.U[0, 0] == pytest.approx(-0.5, abs=1e-6)
+    assert np.all(res.dt >= 1e-4 - 1e-12) and np.all(res.dt <= 1.0 + 1e-12)
+
+
+def test_control_horizon_holds_the_input():
+    from hilo_cli.nmpc import NMPC
+
+    p = load_problem(PROBLEMS / "double_integrator_discrete.yaml", ["controller.control_horizon=3"])
+    mpc = NMPC(p.model, p.objective, p.spec.controller)
+    mpc.solve(np.array([2.0, 0.0]))
+    u = mpc.predicted_inputs()[:, 0]
+    assert len(u) == 30 and np.all(u[2:] == u[2]) and not np.isclose(u[0], u[2])
+
+
+def test_time_variant_model_under_nmpc():
+    """dx/dt = -x + u + sin(t): holding x at 0 takes u = -sin(t), which the controller finds."""
+    text = """hilo: 1
+name: tv
+model:
+  dt: 0.1
+  states: {x: {}}
+  inputs: {u: {}}
+  equations: 'dx/dt = -x + u + sin(t)'
+controller:
+  type: nmpc
+  horizon: 10
+  stage_cost: [{var: x, weight: 100}, {var: u, weight: 1.0e-6}]
+  terminal_cost: [{var: x, weight: 100}]
+simulation: {steps: 60}
+"""
+    res = run_closed_loop(problem_from_text(text))
+    assert res.success and np.abs(res.X[:, 0]).max() < 1e-3
+    # u is held over each interval, so it equals minus the interval's mean of sin(t)
+    t = res.t[:-1]
+    mean_sin = (np.cos(t) - np.cos(t + 0.1)) / 0.1
+    np.testing.assert_allclose(res.U[10:, 0], -mean_sin[10:], atol=2e-3)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop", "sqpmethod"])
+def test_every_solver_finds_the_exact_bike_closed_loop(solver):
+    over = ["simulation.steps=50", "model.discretization.method=rk4", f"controller.solver.name={solver}"]
+    res = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over))
+    assert res.success
+    # a = 1 until v = 2 at step 40, then 0 (interior-point solvers stop ~1e-5 short at the degenerate switch)
+    np.testing.assert_allclose(res.X[:, 2], np.minimum(0.05 * np.arange(51), 2.0), atol=5e-5)
+    np.testing.assert_allclose(res.X[:, 1], 0.0, atol=1e-9)
+
+
+def test_compiled_step_gives_the_same_loop(tmp_path, monkeypatch):
+    monkeypatch.setenv("HILO_CACHE", str(tmp_path))
+    over = ["simulation.steps=50", "model.discretization.method=rk4", "controller.solver.name=sqpmethod"]
+    ref = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over))
+    comp = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over + ["controller.solver.compile=true"]))
+    assert comp.success
+    np.testing.assert_allclose(comp.X, ref.X, atol=1e-8)
+    assert len(list(tmp_path.glob("*/hilo_step.so"))) == 1  # cached for the next run
