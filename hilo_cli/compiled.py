@@ -36,7 +36,7 @@ def _kkt(tr: Transcription):
     return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol)])
 
 
-def compile_step(solver: ca.Function, tr: Transcription, tol: float):
+def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: bool = False):
     nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
     w0, lw0, lg0, P = (ca.MX.sym(n, k) for n, k in (("w0", nw), ("lw0", nw), ("lg0", ng), ("p", npar)))
     sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=P, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
@@ -61,7 +61,8 @@ def compile_step(solver: ca.Function, tr: Transcription, tol: float):
                         "-lm"], check=True, capture_output=True)
         os.replace(part, lib)  # atomic: a parallel run never loads a half-written library
     fn = ca.external("hilo_step", str(lib))
-    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1), max(100 * tol, 1e-6))
+    # a real-time iteration is not converged: it succeeds when its QP gave finite values
+    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1), np.inf if real_time else max(100 * tol, 1e-6))
 
 
 class BufferedStep:
@@ -83,5 +84,5 @@ class BufferedStep:
             a[:] = v
         self.trigger()
         w, lw, lg, f, du, pr = self.res
-        ok = bool(du[0] <= self.accept and pr[0] <= self.accept)
-        return w.copy(), lw.copy(), lg.copy(), float(f[0]), ok, -1
+        ok = bool(du[0] <= self.accept and pr[0] <= self.accept and np.all(np.isfinite(w)))
+        return w.copy(), lw.copy(), lg.copy(), float(f[0]), ok, (1 if self.accept == np.inf else -1)

@@ -56,7 +56,7 @@ def solver_options(ctrl, tr: Transcription) -> tuple[str, dict]:
     else:
         opts.update({"qpsol": s.qpsol, "qpsol_options": _qp_options(s.qpsol, min(s.tol, 1e-10)),
                      "print_header": False, "print_iteration": False, "print_status": False,
-                     "tol_pr": s.tol, "tol_du": s.tol, "max_iter": s.max_iter})
+                     "tol_pr": s.tol, "tol_du": s.tol, "max_iter": 1 if s.real_time_iteration else s.max_iter})
     for key, val in s.options.items():
         if key in CASADI_OPTIONS or s.name == "sqpmethod":
             opts[key] = val
@@ -85,7 +85,7 @@ class NMPC:
         if ctrl.solver.compile:
             from hilo_cli.compiled import compile_step
 
-            self._compiled = compile_step(self.solver, tr, ctrl.solver.tol)
+            self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration)
         self.prev = None
         self.last_solution = None
         self.internal = model.x0[self.plant_nx:].copy()  # the path variable's current value
@@ -115,6 +115,9 @@ class NMPC:
             w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
             f, ok = float(sol["f"]), bool(stats.get("success", False))
             status, iters = str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1))
+            if self.ctrl.solver.real_time_iteration:
+                ok = status in ("Solve_Succeeded", "Maximum_Iterations_Exceeded") and bool(np.all(np.isfinite(w)))
+                status = "Real_Time_Iteration" if ok else status
         elapsed = time.perf_counter() - start
         self.prev = (w, lw, lg)
         self.last_solution = w

@@ -90,7 +90,20 @@ class Solver(Strict):
                                            "Default: true.")
     compile: bool = Field(False, description="Generate C for the whole solver step, compile it with the system "
                                              "compiler (cached by a hash of the problem) and call it once per "
-                                             "sample. sqpmethod only. Default: false.")
+                                             "sample. sqpmethod with qrqp only. Default: false.")
+    real_time_iteration: bool = Field(False, description="One SQP iteration per sample (real-time iteration): "
+                                      "the shifted previous solution is linearized once and one QP is solved. The "
+                                      "fastest mode; a step counts as successful when its QP is solved, not when "
+                                      "the NLP has converged. sqpmethod only. Default: false.")
+
+    @model_validator(mode="after")
+    def _combinations(self):
+        if (self.compile or self.real_time_iteration) and self.name != "sqpmethod":
+            raise PydanticCustomError("solver", "compile and real_time_iteration need name: sqpmethod", {})
+        if self.compile and self.qpsol != "qrqp":
+            raise PydanticCustomError("solver", "compile needs qpsol: qrqp (the QP solver CasADi can generate "
+                                      "as C)", {})
+        return self
 
 
 class PathVariable(Strict):

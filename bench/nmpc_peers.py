@@ -1,0 +1,124 @@
+"""NMPC side by side: hilo against HILO-MPC, do-mpc and rockit (IPOPT and fatrop) on the bike set-point
+("box") problem and on path following, in one run on one machine.
+
+    python3 -m venv bench/.venv && bench/.venv/bin/pip install -e . -r bench/requirements.txt
+    bench/.venv/bin/python bench/nmpc_peers.py [--only bike|path] [--tools hilo,rockit,...]
+
+Every tool's controller runs the same closed loop against the same CVODES plant. Per problem and tool it
+prints the setup time, the median and max wall time of a closed-loop step (the whole call that turns x into
+u, Python included), the solver iterations, the closed-loop cost (set point: sum of 10 (v - 2)^2; path:
+the same path-following stage cost, evaluated with each tool's own path variable where it has one, and the
+largest distance to the path) and the worst input-bound violation, then hilo's speed ratio to each peer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent / "peers"))
+from problems import BIKE, PATH, Plant  # noqa: E402
+import tools  # noqa: E402
+
+HILO_CONFIGS = {
+    "hilo (shipped: ipopt, collocation)": [],
+    "hilo ipopt rk4": ["model.discretization.method=rk4"],
+    "hilo fatrop rk4": ["model.discretization.method=rk4", "controller.solver.name=fatrop"],
+    "hilo sqp rk4": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod"],
+    "hilo sqp rk4 compiled": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+                              "controller.solver.compile=true"],
+    "hilo RTI rk4 compiled": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+                              "controller.solver.compile=true", "controller.solver.real_time_iteration=true"],
+}
+
+
+def peers(prob):
+    out = {name: (lambda o=o: tools.HiloTool(prob, o)) for name, o in HILO_CONFIGS.items()}
+    out.update({
+        "HILO-MPC rk4": lambda: tools.HiloMpcTool(prob, "rk4"),
+        "HILO-MPC collocation": lambda: tools.HiloMpcTool(prob, "collocation"),
+        "do-mpc rk4": lambda: tools.DoMpcTool(prob, "rk4"),
+        "do-mpc collocation": lambda: tools.DoMpcTool(prob, "collocation"),
+        "rockit ipopt": lambda: tools.RockitTool(prob, "ipopt"),
+        "rockit fatrop": lambda: tools.RockitTool(prob, "fatrop"),
+    })
+    return out
+
+
+def path_distance(px, py):
+    th = np.linspace(0, 2 * np.pi, 20001)
+    cx, cy = 30 - 14 * np.cos(th), 30 - 16 * np.sin(th)
+    return np.array([np.min(np.hypot(cx - a, cy - b)) for a, b in zip(px, py)])
+
+
+def run(prob, make):
+    t0 = time.perf_counter()
+    ctrl = make()
+    setup = time.perf_counter() - t0
+    plant = Plant(prob.dt)
+    x = prob.x0.copy()
+    X, U, times, iters = [x], [], [], []
+    for _ in range(prob.steps):
+        t = time.perf_counter()
+        u = ctrl.step(x)
+        times.append(time.perf_counter() - t)
+        iters.append(ctrl.iterations())
+        x = plant.step(x, u)
+        U.append(u)
+        X.append(x)
+    X, U = np.array(X), np.array(U)
+    viol = float(np.max(np.maximum(np.maximum(prob.u_lb - U, U - prob.u_ub), 0.0)))
+    if prob.path is None:
+        cost = float(np.sum(10 * (X[:-1, 2] - 2) ** 2 + 1e-6 * U[:, 1] ** 2))
+        quality = f"v_end {X[-1, 2]:.6f}"
+    else:
+        d = path_distance(X[:, 0], X[:, 1])
+        cost = float(np.sum(10 * d[:-1] ** 2 + 1e-3 * (U[:, 0] ** 2 + U[:, 1] ** 2)))
+        quality = f"max dist {d[20:].max():.3f} m, end dist {np.hypot(X[-1, 0] - 16, X[-1, 1] - 30):.3f} m"
+    its = [i for i in iters if i >= 0]
+    return {"setup": setup, "median": statistics.median(times), "max": max(times),
+            "iters": (sum(its) if its else None), "cost": cost, "viol": viol, "quality": quality}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", choices=["bike", "path"])
+    ap.add_argument("--tools", help="comma-separated name prefixes, e.g. hilo,rockit")
+    args = ap.parse_args()
+    warnings.filterwarnings("ignore")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    for prob in ([BIKE] if args.only == "bike" else [PATH] if args.only == "path" else [BIKE, PATH]):
+        print(f"\n== {prob.name}: N {prob.N}, dt {prob.dt}, {prob.steps} steps ==")
+        print(f"{'tool':36s} {'setup s':>8s} {'med ms':>8s} {'max ms':>8s} {'iters':>6s} {'cost':>12s} "
+              f"{'viol':>8s}  outcome")
+        results = {}
+        for name, make in peers(prob).items():
+            if args.tools and not any(name.lower().startswith(t.strip().lower()) for t in args.tools.split(",")):
+                continue
+            try:
+                r = run(prob, make)
+            except Exception as e:  # a peer that cannot do the problem is reported, not fatal
+                print(f"{name:36s} failed: {str(e).splitlines()[0][:100]}")
+                continue
+            results[name] = r
+            its = "-" if r["iters"] is None else str(r["iters"])
+            print(f"{name:36s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {r['max'] * 1e3:8.3f} {its:>6s} "
+                  f"{r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
+        hilo = {k: v for k, v in results.items() if k.startswith("hilo")}
+        others = {k: v for k, v in results.items() if not k.startswith("hilo")}
+        if hilo and others:
+            best = min(hilo, key=lambda k: hilo[k]["median"])
+            print(f"\nspeed ratios of '{best}' (peer median / hilo median):")
+            for k, v in others.items():
+                print(f"  {k:34s} {v['median'] / hilo[best]['median']:7.1f}x")
+
+
+if __name__ == "__main__":
+    main()
