@@ -6,7 +6,8 @@
 
 Every tool's controller runs the same closed loop against the same CVODES plant. Per problem and tool it
 prints the setup time, the median and max wall time of a closed-loop step (the whole call that turns x into
-u, Python included), the solver iterations, the closed-loop cost (set point: sum of 10 (v - 2)^2; path:
+u, Python included), the solver iterations, the steps whose solve failed (where the tool tells), the
+closed-loop cost (set point: sum of 10 (v - 2)^2; path:
 the same path-following stage cost, evaluated with each tool's own path variable where it has one, and the
 largest distance to the path) and the worst input-bound violation, then hilo's speed ratio to each peer.
 """
@@ -64,12 +65,13 @@ def run(prob, make):
     setup = time.perf_counter() - t0
     plant = Plant(prob.dt)
     x = prob.x0.copy()
-    X, U, times, iters = [x], [], [], []
+    X, U, times, iters, failed = [x], [], [], [], 0
     for _ in range(prob.steps):
         t = time.perf_counter()
         u = ctrl.step(x)
         times.append(time.perf_counter() - t)
         iters.append(ctrl.iterations())
+        failed += ctrl.ok() is False
         x = plant.step(x, u)
         U.append(u)
         X.append(x)
@@ -83,8 +85,10 @@ def run(prob, make):
         cost = float(np.sum(10 * d[:-1] ** 2 + 1e-3 * (U[:, 0] ** 2 + U[:, 1] ** 2)))
         quality = f"max dist {d[20:].max():.3f} m, end dist {np.hypot(X[-1, 0] - 16, X[-1, 1] - 30):.3f} m"
     its = [i for i in iters if i >= 0]
+    known = ctrl.ok() is not None
     return {"setup": setup, "median": statistics.median(times), "max": max(times),
-            "iters": (sum(its) if its else None), "cost": cost, "viol": viol, "quality": quality}
+            "iters": (sum(its) if its else None), "cost": cost, "viol": viol, "quality": quality,
+            "failed": failed if known else None}
 
 
 def main() -> None:
@@ -96,7 +100,7 @@ def main() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     for prob in ([BIKE] if args.only == "bike" else [PATH] if args.only == "path" else [BIKE, PATH]):
         print(f"\n== {prob.name}: N {prob.N}, dt {prob.dt}, {prob.steps} steps ==")
-        print(f"{'tool':36s} {'setup s':>8s} {'med ms':>8s} {'max ms':>8s} {'iters':>6s} {'cost':>12s} "
+        print(f"{'tool':36s} {'setup s':>8s} {'med ms':>8s} {'max ms':>8s} {'iters':>6s} {'fails':>5s} {'cost':>12s} "
               f"{'viol':>8s}  outcome")
         results = {}
         for name, make in peers(prob).items():
@@ -109,13 +113,16 @@ def main() -> None:
                 continue
             results[name] = r
             its = "-" if r["iters"] is None else str(r["iters"])
+            fails = "?" if r["failed"] is None else str(r["failed"])
             print(f"{name:36s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {r['max'] * 1e3:8.3f} {its:>6s} "
-                  f"{r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
-        hilo = {k: v for k, v in results.items() if k.startswith("hilo")}
+                  f"{fails:>5s} {r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
+        # only hilo configurations that solved every step count for the ratios
+        hilo = {k: v for k, v in results.items() if k.startswith("hilo") and v["failed"] == 0}
         others = {k: v for k, v in results.items() if not k.startswith("hilo")}
         if hilo and others:
             best = min(hilo, key=lambda k: hilo[k]["median"])
-            print(f"\nspeed ratios of '{best}' (peer median / hilo median):")
+            print(f"\nspeed ratios of '{best}', the fastest hilo configuration without a failed step "
+                  "(peer median / hilo median):")
             for k, v in others.items():
                 print(f"  {k:34s} {v['median'] / hilo[best]['median']:7.1f}x")
 

@@ -35,6 +35,9 @@ class HiloTool:
     def iterations(self):
         return self.last.iterations
 
+    def ok(self):
+        return self.last.success
+
 
 class HiloMpcTool:
     def __init__(self, prob: Problem, method: str):
@@ -79,6 +82,9 @@ beta = arctan({1.4}/({1.4} + {1.8})*tan(delta(k)))
 
     def iterations(self):
         return int(self.nmpc._solver.stats().get("iter_count", -1))
+
+    def ok(self):
+        return bool(self.nmpc._solver.stats().get("success", False))
 
 
 class DoMpcTool:
@@ -138,6 +144,9 @@ class DoMpcTool:
     def iterations(self):
         return int(self.mpc.solver_stats.get("iter_count", -1))
 
+    def ok(self):
+        return bool(self.mpc.solver_stats.get("success", False))
+
 
 class RockitTool:
     def __init__(self, prob: Problem, solver: str):
@@ -194,3 +203,6 @@ class RockitTool:
 
     def iterations(self):
         return -1  # a rockit to_function hides its solver's statistics
+
+    def ok(self):
+        return None
