@@ -37,6 +37,14 @@ HILO_CONFIGS = {
                               "controller.solver.compile=true"],
     "hilo RTI rk4 compiled": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
                               "controller.solver.compile=true", "controller.solver.real_time_iteration=true"],
+    # the exact Hessian, not convexified: faster where the QPs stay convex (the set point), unsafe elsewhere
+    "hilo sqp rk4 compiled, exact Hessian": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+                                             "controller.solver.compile=true",
+                                             "controller.solver.options={convexify_strategy: NONE}"],
+    "hilo RTI rk4 compiled, exact Hessian": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+                                             "controller.solver.compile=true",
+                                             "controller.solver.real_time_iteration=true",
+                                             "controller.solver.options={convexify_strategy: NONE}"],
 }
 
 
@@ -100,7 +108,7 @@ def main() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     for prob in ([BIKE] if args.only == "bike" else [PATH] if args.only == "path" else [BIKE, PATH]):
         print(f"\n== {prob.name}: N {prob.N}, dt {prob.dt}, {prob.steps} steps ==")
-        print(f"{'tool':36s} {'setup s':>8s} {'med ms':>8s} {'max ms':>8s} {'iters':>6s} {'fails':>5s} {'cost':>12s} "
+        print(f"{'tool':40s} {'setup s':>8s} {'med ms':>8s} {'max ms':>8s} {'iters':>6s} {'fails':>5s} {'cost':>12s} "
               f"{'viol':>8s}  outcome")
         results = {}
         for name, make in peers(prob).items():
@@ -109,12 +117,12 @@ def main() -> None:
             try:
                 r = run(prob, make)
             except Exception as e:  # a peer that cannot do the problem is reported, not fatal
-                print(f"{name:36s} failed: {str(e).splitlines()[0][:100]}")
+                print(f"{name:40s} failed: {str(e).splitlines()[0][:100]}")
                 continue
             results[name] = r
             its = "-" if r["iters"] is None else str(r["iters"])
             fails = "?" if r["failed"] is None else str(r["failed"])
-            print(f"{name:36s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {r['max'] * 1e3:8.3f} {its:>6s} "
+            print(f"{name:40s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {r['max'] * 1e3:8.3f} {its:>6s} "
                   f"{fails:>5s} {r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
         # only hilo configurations that solved every step count for the ratios
         hilo = {k: v for k, v in results.items() if k.startswith("hilo") and v["failed"] == 0}
@@ -124,7 +132,7 @@ def main() -> None:
             print(f"\nspeed ratios of '{best}', the fastest hilo configuration without a failed step "
                   "(peer median / hilo median):")
             for k, v in others.items():
-                print(f"  {k:34s} {v['median'] / hilo[best]['median']:7.1f}x")
+                print(f"  {k:38s} {v['median'] / hilo[best]['median']:7.1f}x")
 
 
 if __name__ == "__main__":

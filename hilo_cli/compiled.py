@@ -25,23 +25,26 @@ def cache_dir() -> Path:
     return Path(base)
 
 
-def _kkt(tr: Transcription):
+def kkt_residuals(tr: Transcription) -> ca.Function:
+    """(w, p, lam_x, lam_g) -> (stationarity, constraint violation, bound violation), all in the inf-norm."""
     nlp = tr.nlp
     x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
     lam_x, lam_g = ca.MX.sym("lam_x", x.shape[0]), ca.MX.sym("lam_g", g.shape[0])
     grad = ca.gradient(f, x) + ca.mtimes(ca.jacobian(g, x).T, lam_g) + lam_x
     lbg, ubg = np.clip(tr.lbg, -BIG, BIG), np.clip(tr.ubg, -BIG, BIG)
     lbw, ubw = np.clip(tr.lbw, -BIG, BIG), np.clip(tr.ubw, -BIG, BIG)
-    viol = ca.vertcat(lbg - g, g - ubg, lbw - x, x - ubw, 0)
-    return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol)])
+    viol_g = ca.vertcat(lbg - g, g - ubg, 0)
+    viol_x = ca.vertcat(lbw - x, x - ubw, 0)
+    return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x)])
 
 
 def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: bool = False):
     nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
     w0, lw0, lg0, P = (ca.MX.sym(n, k) for n, k in (("w0", nw), ("lw0", nw), ("lg0", ng), ("p", npar)))
     sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=P, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
-    du, pr = _kkt(tr)(sol["x"], P, sol["lam_x"], sol["lam_g"])
-    step = ca.Function("hilo_step", [w0, lw0, lg0, P], [sol["x"], sol["lam_x"], sol["lam_g"], sol["f"], du, pr])
+    du, pr, prx = kkt_residuals(tr)(sol["x"], P, sol["lam_x"], sol["lam_g"])
+    step = ca.Function("hilo_step", [w0, lw0, lg0, P], [sol["x"], sol["lam_x"], sol["lam_g"], sol["f"], du, pr,
+                                                         prx])
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hilo_step.c", {"with_header": False})
         cg.add(step)
@@ -61,14 +64,13 @@ def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: 
                         "-lm"], check=True, capture_output=True)
         os.replace(part, lib)  # atomic: a parallel run never loads a half-written library
     fn = ca.external("hilo_step", str(lib))
-    # a real-time iteration is not converged: it succeeds when its QP gave finite values
-    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1), np.inf if real_time else max(100 * tol, 1e-6))
+    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1, 1), max(100 * tol, 1e-6), real_time)
 
 
 class BufferedStep:
     """Calls a compiled function through CasADi's buffer interface (no per-call conversion of arguments)."""
 
-    def __init__(self, fn: ca.Function, in_sizes, out_sizes, accept: float):
+    def __init__(self, fn: ca.Function, in_sizes, out_sizes, accept: float, real_time: bool):
         self.fn = fn
         self.args = [np.zeros(n) for n in in_sizes]
         self.res = [np.zeros(n) for n in out_sizes]
@@ -77,12 +79,15 @@ class BufferedStep:
             self.buf.set_arg(i, memoryview(a))
         for i, r in enumerate(self.res):
             self.buf.set_res(i, memoryview(r))
-        self.accept = accept
+        self.accept, self.real_time = accept, real_time
 
     def __call__(self, w0, lw0, lg0, p):
         for a, v in zip(self.args, (w0, lw0, lg0, p)):
             a[:] = v
         self.trigger()
-        w, lw, lg, f, du, pr = self.res
-        ok = bool(du[0] <= self.accept and pr[0] <= self.accept and np.all(np.isfinite(w)))
-        return w.copy(), lw.copy(), lg.copy(), float(f[0]), ok, (1 if self.accept == np.inf else -1)
+        w, lw, lg, f, du, pr, prx = self.res
+        # a converged step meets the KKT conditions; a real-time iteration (not converged by design) must
+        # at least respect the bounds, which its QP keeps when it is solved
+        ok = bool(np.all(np.isfinite(w)) and prx[0] <= self.accept and
+                  (self.real_time or (du[0] <= self.accept and pr[0] <= self.accept)))
+        return w.copy(), lw.copy(), lg.copy(), float(f[0]), ok, (1 if self.real_time else -1)

@@ -56,7 +56,10 @@ def solver_options(ctrl, tr: Transcription) -> tuple[str, dict]:
     else:
         opts.update({"qpsol": s.qpsol, "qpsol_options": _qp_options(s.qpsol, min(s.tol, 1e-10)),
                      "print_header": False, "print_iteration": False, "print_status": False,
-                     "tol_pr": s.tol, "tol_du": s.tol, "max_iter": 1 if s.real_time_iteration else s.max_iter})
+                     "tol_pr": s.tol, "tol_du": s.tol, "max_iter": 1 if s.real_time_iteration else s.max_iter,
+                     # an indefinite Hessian (any nonconvex problem) makes the QP nonconvex, which qrqp cannot
+                     # solve: clip its negative eigenvalues (block by block, cheap on small problems)
+                     "convexify_strategy": "eigen-clip"})
     for key, val in s.options.items():
         if key in CASADI_OPTIONS or s.name == "sqpmethod":
             opts[key] = val
@@ -82,6 +85,11 @@ class NMPC:
         self.solver_name = name
         self.solver = ca.nlpsol("nmpc", name, tr.nlp, opts)
         self._compiled = None
+        self._kkt = None
+        if name == "sqpmethod":
+            from hilo_cli.compiled import kkt_residuals
+
+            self._kkt = kkt_residuals(tr)
         if ctrl.solver.compile:
             from hilo_cli.compiled import compile_step
 
@@ -108,15 +116,23 @@ class NMPC:
         start = time.perf_counter()
         if self._compiled is not None:
             w, lw, lg, f, ok, iters = self._compiled(w0, lw0, lg0, p)
-            status = "Solve_Succeeded" if ok else "KKT_Tolerance_Not_Met"
+            rti = self.ctrl.solver.real_time_iteration
+            status = ("Real_Time_Iteration" if rti else "Solve_Succeeded") if ok else \
+                ("Bounds_Violated" if rti else "KKT_Tolerance_Not_Met")
         else:
             sol = self.solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
             stats = self.solver.stats()
             w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
             f, ok = float(sol["f"]), bool(stats.get("success", False))
             status, iters = str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1))
+            if not ok and self._kkt is not None and status == "Search_Direction_Becomes_Too_Small":
+                # the SQP stalls on a tiny step; judge the point by the KKT conditions themselves
+                du, pr, prx = (float(v) for v in self._kkt(w, p, lw, lg))
+                if max(du, pr, prx) <= max(100 * self.ctrl.solver.tol, 1e-6):
+                    ok, status = True, "Solve_Succeeded (KKT check)"
             if self.ctrl.solver.real_time_iteration:
-                ok = status in ("Solve_Succeeded", "Maximum_Iterations_Exceeded") and bool(np.all(np.isfinite(w)))
+                inside = bool(np.all(w >= tr.lbw - 1e-6) and np.all(w <= tr.ubw + 1e-6))
+                ok = status in ("Solve_Succeeded", "Maximum_Iterations_Exceeded") and inside
                 status = "Real_Time_Iteration" if ok else status
         elapsed = time.perf_counter() - start
         self.prev = (w, lw, lg)

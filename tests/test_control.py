@@ -306,3 +306,11 @@ def test_compiled_step_gives_the_same_loop(tmp_path, monkeypatch):
     assert comp.success
     np.testing.assert_allclose(comp.X, ref.X, atol=1e-8)
     assert len(list(tmp_path.glob("*/hilo_step.so"))) == 1  # cached for the next run
+
+
+def test_real_time_iteration_tracks_the_converged_loop():
+    over = ["simulation.steps=60", "model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+            "controller.solver.real_time_iteration=true"]
+    res = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over))
+    assert res.success and all(i.iterations == 1 for i in res.infos)
+    np.testing.assert_allclose(res.X[:, 2], np.minimum(0.05 * np.arange(61), 2.0), atol=1e-6)
