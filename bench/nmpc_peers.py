@@ -40,11 +40,11 @@ HILO_CONFIGS = {
     # the exact Hessian, not convexified: faster where the QPs stay convex (the set point), unsafe elsewhere
     "hilo sqp rk4 compiled, exact Hessian": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
                                              "controller.solver.compile=true",
-                                             "controller.solver.options={convexify_strategy: NONE}"],
+                                             "controller.solver.options={convexify_strategy: none}"],
     "hilo RTI rk4 compiled, exact Hessian": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
                                              "controller.solver.compile=true",
                                              "controller.solver.real_time_iteration=true",
-                                             "controller.solver.options={convexify_strategy: NONE}"],
+                                             "controller.solver.options={convexify_strategy: none}"],
 }
 
 
@@ -124,13 +124,16 @@ def main() -> None:
             fails = "?" if r["failed"] is None else str(r["failed"])
             print(f"{name:40s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {r['max'] * 1e3:8.3f} {its:>6s} "
                   f"{fails:>5s} {r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
-        # only hilo configurations that solved every step count for the ratios
-        hilo = {k: v for k, v in results.items() if k.startswith("hilo") and v["failed"] == 0}
-        others = {k: v for k, v in results.items() if not k.startswith("hilo")}
-        if hilo and others:
+        # only hilo configurations that solved every step count; converged ones and real-time iterations
+        # (one QP per sample, not converged) are compared separately
+        for label, pick in (("converged", lambda k: "RTI" not in k), ("real-time iteration", lambda k: "RTI" in k)):
+            hilo = {k: v for k, v in results.items() if k.startswith("hilo") and v["failed"] == 0 and pick(k)}
+            others = {k: v for k, v in results.items() if not k.startswith("hilo")}
+            if not hilo or not others:
+                continue
             best = min(hilo, key=lambda k: hilo[k]["median"])
-            print(f"\nspeed ratios of '{best}', the fastest hilo configuration without a failed step "
-                  "(peer median / hilo median):")
+            print(f"\n{label}: '{best}' is the fastest hilo configuration without a failed step; "
+                  "peer median / its median:")
             for k, v in others.items():
                 print(f"  {k:38s} {v['median'] / hilo[best]['median']:7.1f}x")
 

@@ -17,3 +17,38 @@ def problem_from_text(text: str, base_dir: Path = Path("."), name: str = "test.y
     model = build_model(spec.model, smap, base_dir)
     cmodel, objective = nmpc_parts(spec, smap, model, base_dir)
     return Problem(base_dir / name, spec, smap, model, objective, "0" * 64, cmodel)
+
+
+def matrix_text(M) -> str:
+    """A matrix as a YAML flow list of rows, every float written so that it round-trips."""
+    import numpy as np
+
+    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in np.atleast_2d(M)) + "]"
+
+
+def bvls_reference(A, B, Q, R, P, x0, N, lb, ub):
+    """The finite-horizon linear-quadratic problem with input bounds, condensed to bounded linear least
+    squares and solved exactly by scipy's BVLS: an independent reference for MPC solutions."""
+    import numpy as np
+    import scipy.linalg as sl
+    from scipy.optimize import lsq_linear
+
+    nx, nu = B.shape
+    LQ, LR, LP = sl.cholesky(Q), sl.cholesky(R), sl.cholesky(P)
+    Phi = [np.linalg.matrix_power(A, k) for k in range(N + 1)]  # x_k = A^k x0 + sum_j A^(k-1-j) B u_j
+    M, rhs = [], []
+    for k in range(N + 1):
+        G = np.zeros((nx, N * nu))
+        for j in range(k):
+            G[:, j * nu:(j + 1) * nu] = Phi[k - 1 - j] @ B
+        L = LP if k == N else LQ
+        M.append(L @ G)
+        rhs.append(-L @ Phi[k] @ x0)
+    for j in range(N):
+        G = np.zeros((nu, N * nu))
+        G[:, j * nu:(j + 1) * nu] = LR
+        M.append(G)
+        rhs.append(np.zeros(nu))
+    res = lsq_linear(np.vstack(M), np.concatenate(rhs), bounds=(np.tile(lb, N), np.tile(ub, N)), method="bvls",
+                     tol=1e-14)
+    return res.x.reshape(N, nu)

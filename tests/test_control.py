@@ -4,22 +4,17 @@ steady states and optimal times, and cross-checks between solvers."""
 import control
 import numpy as np
 import pytest
-import scipy.linalg as sl
-from scipy.optimize import lsq_linear
 
 from hilo_cli.closed_loop import run_closed_loop
 from hilo_cli.controllers import make_controller
 from hilo_cli.problem import load_problem
-from helpers import PROBLEMS, problem_from_text
+from helpers import PROBLEMS, bvls_reference, matrix_text, problem_from_text
 
 A = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, -0.1, 0.95]])
 B = np.array([[0.0, 0.01], [0.1, 0.0], [0.02, 0.1]])
 Q = np.diag([2.0, 1.0, 0.5])
 R = np.array([[0.3, 0.05], [0.05, 0.2]])
 
-
-def rows(M):
-    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in np.atleast_2d(M)) + "]"
 
 
 def linear_spec(controller: str, bounds: str = "") -> str:
@@ -31,8 +26,8 @@ model:
   states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
   inputs: {{u1: {{{bounds}}}, u2: {{}}}}
   linear:
-    A: {rows(A)}
-    B: {rows(B)}
+    A: {matrix_text(A)}
+    B: {matrix_text(B)}
 controller:
 {controller}
 """
@@ -40,8 +35,8 @@ controller:
 
 LMPC = f"""  type: lmpc
   horizon: 10
-  Q: {rows(Q)}
-  R: {rows(R)}
+  Q: {matrix_text(Q)}
+  R: {matrix_text(R)}
   P: dare
   solver: {{name: SOLVER}}"""
 
@@ -58,29 +53,6 @@ def test_unconstrained_linear_mpc_is_lqr(solver):
         np.testing.assert_allclose(u, -K @ x, atol=1e-6)
 
 
-def bvls_reference(x0, N, P, lb, ub):
-    """The condensed finite-horizon problem as bounded least squares, solved exactly by scipy's BVLS."""
-    nx, nu = B.shape
-    LQ, LR, LP = sl.cholesky(Q), sl.cholesky(R), sl.cholesky(P)
-    Phi = [np.linalg.matrix_power(A, k) for k in range(N + 1)]
-    M, rhs = [], []
-    for k in range(N + 1):
-        G = np.zeros((nx, N * nu))
-        for j in range(k):
-            G[:, j * nu:(j + 1) * nu] = Phi[k - 1 - j] @ B
-        L = LP if k == N else LQ
-        M.append(L @ G)
-        rhs.append(-L @ Phi[k] @ x0)
-    for j in range(N):
-        G = np.zeros((nu, N * nu))
-        G[:, j * nu:(j + 1) * nu] = LR
-        M.append(G)
-        rhs.append(np.zeros(nu))
-    res = lsq_linear(np.vstack(M), np.concatenate(rhs), bounds=(np.tile(lb, N), np.tile(ub, N)), method="bvls",
-                     tol=1e-14)
-    return res.x.reshape(N, nu)
-
-
 @pytest.mark.parametrize("solver", ["daqp", "qpoases"])
 def test_linear_mpc_with_active_bounds_equals_exact_qp(solver):
     _, P, _ = control.dlqr(A, B, Q, R)
@@ -90,7 +62,7 @@ def test_linear_mpc_with_active_bounds_equals_exact_qp(solver):
         c.last = None
         u, info = c.solve(np.array(x0))
         assert info.success
-        ref = bvls_reference(np.array(x0), 10, P, lb, ub)
+        ref = bvls_reference(A, B, Q, R, P, np.array(x0), 10, lb, ub)
         assert np.sum(np.isclose(ref[:, 0], lb[0]) | np.isclose(ref[:, 0], ub[0])) >= 2  # the bounds bind
         np.testing.assert_allclose(c.predicted_inputs(), ref, atol=1e-6)
 
@@ -107,7 +79,7 @@ def test_shipped_linear_mpc_problem():
 
 def test_discrete_lqr_gain_equals_python_control():
     K, _, _ = control.dlqr(A, B, Q, R)
-    c = make_controller(problem_from_text(linear_spec(f"  type: lqr\n  Q: {rows(Q)}\n  R: {rows(R)}")))
+    c = make_controller(problem_from_text(linear_spec(f"  type: lqr\n  Q: {matrix_text(Q)}\n  R: {matrix_text(R)}")))
     np.testing.assert_allclose(c.K, K, rtol=1e-8, atol=1e-10)
 
 
@@ -141,15 +113,15 @@ def test_finite_horizon_lqr_equals_unconstrained_nmpc():
 
     P = np.diag([5.0, 4.0, 3.0])
     lqr = make_controller(problem_from_text(linear_spec(
-        f"  type: lqr\n  Q: {rows(Q)}\n  R: {rows(R)}\n  horizon: 6\n  P: {rows(P)}").replace(
+        f"  type: lqr\n  Q: {matrix_text(Q)}\n  R: {matrix_text(R)}\n  horizon: 6\n  P: {matrix_text(P)}").replace(
         "controller:", "simulation: {steps: 6}\ncontroller:")))
     nmpc = problem_from_text(linear_spec(f"""  type: nmpc
   horizon: 6
   stage_cost:
-    - {{vars: [x1, x2, x3], weight: {rows(Q)}}}
-    - {{vars: [u1, u2], weight: {rows(R)}}}
+    - {{vars: [x1, x2, x3], weight: {matrix_text(Q)}}}
+    - {{vars: [u1, u2], weight: {matrix_text(R)}}}
   terminal_cost:
-    - {{vars: [x1, x2, x3], weight: {rows(P)}}}"""))
+    - {{vars: [x1, x2, x3], weight: {matrix_text(P)}}}"""))
     mpc = NMPC(nmpc.model, nmpc.objective, nmpc.spec.controller)
     x = np.array([1.0, -2.0, 0.5])
     mpc.solve(x)

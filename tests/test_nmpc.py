@@ -7,22 +7,18 @@ import control
 import numpy as np
 import pytest
 import scipy.linalg as sl
-from scipy.optimize import lsq_linear
 from typer.testing import CliRunner
 
 from hilo_cli.cli import app
 from hilo_cli.closed_loop import run_closed_loop
 from hilo_cli.nmpc import NMPC
-from helpers import PROBLEMS, problem_from_text
+from helpers import PROBLEMS, bvls_reference, matrix_text, problem_from_text
 
 A = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, -0.1, 0.95]])
 B = np.array([[0.0, 0.01], [0.1, 0.0], [0.02, 0.1]])
 Q = np.diag([2.0, 1.0, 0.5])
 R = np.array([[0.3, 0.05], [0.05, 0.2]])
 
-
-def rows(M):
-    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in M) + "]"
 
 
 def lqr_spec(P, bounds=""):
@@ -34,16 +30,16 @@ model:
   states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
   inputs: {{u1: {{{bounds}}}, u2: {{}}}}
   linear:
-    A: {rows(A)}
-    B: {rows(B)}
+    A: {matrix_text(A)}
+    B: {matrix_text(B)}
 controller:
   type: nmpc
   horizon: 8
   stage_cost:
-    - {{vars: [x1, x2, x3], weight: {rows(Q)}}}
-    - {{vars: [u1, u2], weight: {rows(R)}}}
+    - {{vars: [x1, x2, x3], weight: {matrix_text(Q)}}}
+    - {{vars: [u1, u2], weight: {matrix_text(R)}}}
   terminal_cost:
-    - {{vars: [x1, x2, x3], weight: {rows(P)}}}
+    - {{vars: [x1, x2, x3], weight: {matrix_text(P)}}}
 """
 
 
@@ -61,31 +57,6 @@ def test_unconstrained_nmpc_first_input_is_lqr():
     np.testing.assert_allclose(P, sl.solve_discrete_are(A, B, Q, R), rtol=1e-9)
 
 
-def condensed_reference(x0, N, P, lb, ub):
-    """The same finite-horizon problem as bounded linear least squares, solved exactly by BVLS."""
-    nx, nu = B.shape
-    LQ, LR, LP = sl.cholesky(Q), sl.cholesky(R), sl.cholesky(P)
-    # x_k = A^k x0 + sum_j A^(k-1-j) B u_j
-    Phi = [np.linalg.matrix_power(A, k) for k in range(N + 1)]
-    rows_m, rhs = [], []
-    for k in range(N + 1):
-        G = np.zeros((nx, N * nu))
-        for j in range(k):
-            G[:, j * nu:(j + 1) * nu] = Phi[k - 1 - j] @ B
-        L = LP if k == N else LQ
-        rows_m.append(L @ G)
-        rhs.append(-L @ Phi[k] @ x0)
-    for j in range(N):
-        G = np.zeros((nu, N * nu))
-        G[:, j * nu:(j + 1) * nu] = LR
-        rows_m.append(G)
-        rhs.append(np.zeros(nu))
-    lo = np.tile(lb, N)
-    hi = np.tile(ub, N)
-    res = lsq_linear(np.vstack(rows_m), np.concatenate(rhs), bounds=(lo, hi), method="bvls", tol=1e-14)
-    return res.x.reshape(N, nu)
-
-
 def test_bounded_nmpc_equals_exact_qp():
     _, P, _ = control.dlqr(A, B, Q, R)
     p = problem_from_text(lqr_spec(P, bounds="min: -0.4, max: 0.3"))
@@ -96,7 +67,7 @@ def test_bounded_nmpc_equals_exact_qp():
         x0 = np.array(x0)
         u, info = mpc.solve(x0)
         assert info.success
-        ref = condensed_reference(x0, 8, P, lb, ub)
+        ref = bvls_reference(A, B, Q, R, P, x0, 8, lb, ub)
         np.testing.assert_allclose(mpc.predicted_inputs(), ref, atol=1e-6)
         active += int(np.sum(np.isclose(ref[:, 0], lb[0]) | np.isclose(ref[:, 0], ub[0])))
     assert active >= 3  # the bounds do bind, or this test would prove nothing beyond LQR
