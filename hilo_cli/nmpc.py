@@ -29,6 +29,11 @@ class SolveInfo:
     extra: dict = field(default_factory=dict)  # controller-internal values to record (path variable, slacks)
 
 
+def _first_line(err: Exception) -> str:
+    lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+    return lines[-1][:200] if lines else type(err).__name__
+
+
 def _qp_options(name: str, tol: float) -> dict:
     return {
         "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False},
@@ -120,12 +125,23 @@ class NMPC:
             status = ("Real_Time_Iteration" if rti else "Solve_Succeeded") if ok else \
                 ("Bounds_Violated" if rti else "KKT_Tolerance_Not_Met")
         else:
-            sol = self.solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
-            stats = self.solver.stats()
-            w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
-            f, ok = float(sol["f"]), bool(stats.get("success", False))
+            try:
+                sol = self.solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg,
+                                  ubg=tr.ubg)
+                w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
+                f = float(sol["f"])
+            except RuntimeError as e:  # CasADi raises for evaluation errors (NaN, failed integrators)
+                w, lw, lg, f = w0, lw0, lg0, float("nan")
+                stats = {"success": False, "return_status": "solver error: " + _first_line(e)}
+            else:
+                try:
+                    stats = self.solver.stats()
+                except RuntimeError:  # seen with sqpmethod: a solve that ends without a status string
+                    stats = {"success": False, "return_status": "no status from the solver"}
+            ok = bool(stats.get("success", False))
             status, iters = str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1))
-            if not ok and self._kkt is not None and status == "Search_Direction_Becomes_Too_Small":
+            if not ok and self._kkt is not None and status in ("Search_Direction_Becomes_Too_Small",
+                                                               "no status from the solver"):
                 # the SQP stalls on a tiny step; judge the point by the KKT conditions themselves
                 du, pr, prx = (float(v) for v in self._kkt(w, p, lw, lg))
                 if max(du, pr, prx) <= max(100 * self.ctrl.solver.tol, 1e-6):
