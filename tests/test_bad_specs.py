@@ -60,6 +60,13 @@ CASES = [
     ("wrong_version.yaml", "1:7", "unknown format version 2"),
     ("x0_unknown_state.yaml", "10:14", "'w' is not one of the model's states"),
     ("zero_horizon.yaml", "12:12", "controller.horizon: input should be greater than or equal to 1, got 0"),
+    ("compile_needs_sqp.yaml", "13:11", "controller.solver: compile and real_time_iteration need name: sqpmethod"),
+    ("lqr_not_equilibrium.yaml", "12:10", "controller.x_ref: the set point is no equilibrium"),
+    ("pid_unknown_measure.yaml", "12:12", "controller.measure: 'speed' is neither a state nor an output"),
+    ("table_bad_keys.yaml", "13:21", "controller.stage_cost[0].ref: a reference table is a mapping"),
+    ("path_name_taken.yaml", "12:16", "the path variable needs the name 'x', which the model already uses"),
+    ("control_horizon_too_long.yaml", "13:20", "controller.control_horizon: control_horizon (8) may not exceed"),
+    ("lmpc_singular_R.yaml", "12:6", "controller.R: R must be positive definite"),
 ]
 
 

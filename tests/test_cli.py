@@ -150,3 +150,35 @@ def test_validate_never_imports_torch():
             f"r = CliRunner().invoke(app, ['validate', {BIKE!r}]); print(r.exit_code, 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.split() == ["0", "False"]
+
+
+def test_a_model_that_evaluates_to_nan_fails_cleanly(tmp_path):
+    spec = tmp_path / "nan.yaml"
+    spec.write_text("""hilo: 1
+name: nan
+model:
+  dt: 0.1
+  states: {x: {}}
+  inputs: {u: {min: -1, max: 1}}
+  equations: 'dx/dt = sqrt(-1 - x^2) + u'
+controller:
+  type: nmpc
+  horizon: 5
+  stage_cost: [{var: x}]
+simulation: {steps: 3}
+""")
+    for solver in ("ipopt", "sqpmethod"):
+        r = run("run", str(spec), "--out", str(tmp_path / solver), "--no-plots", "--set",
+                f"controller.solver.name={solver}")
+        assert r.exit_code == 1, r.output
+        assert "failed: the solver failed at step 0" in r.output and "Traceback" not in r.output
+        s = json.loads((tmp_path / solver / "summary.json").read_text())
+        assert s["success"] is False and s["steps_completed"] == 0
+
+
+def test_every_shipped_problem_validates():
+    specs = sorted(str(p) for p in PROBLEMS.glob("*.yaml"))
+    assert len(specs) >= 10
+    r = run("validate", *specs)
+    assert r.exit_code == 0, r.output
+    assert r.output.count(": ok (") == len(specs)

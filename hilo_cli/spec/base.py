@@ -46,7 +46,8 @@ def check_matrix(v: Any) -> Any:
         m = _MATRIX_FUNC.match(v)
         if not m:
             raise PydanticCustomError("matrix", "expected a matrix, got the string {got}; write a list of rows, "
-                                      "'diag(...)', 'eye(n)', 'zeros(n, m)' or {{file: name.csv}}", {"got": repr(v)})
+                                      "'diag(...)', 'eye(n)', 'zeros(n, m)' or a mapping 'file: name.csv'",
+                                      {"got": repr(v)})
         try:
             args = [float(a) for a in m.group(2).split(",")] if m.group(2).strip() else []
         except ValueError:
@@ -58,7 +59,7 @@ def check_matrix(v: Any) -> Any:
         return v
     if isinstance(v, dict):
         if set(v) != {"file"} or not isinstance(v["file"], str):
-            raise PydanticCustomError("matrix", "a matrix from a file is written {{file: name.csv}}, got {got}",
+            raise PydanticCustomError("matrix", "a matrix from a file is a mapping with the one key file, got {got}",
                                       {"got": repr(v)})
         return v
     if isinstance(v, list):
@@ -112,8 +113,9 @@ def check_ref(v: Any) -> Any:
     """A reference: a number, an expression, or {table: file.csv, column: name, over: t | <path variable>}."""
     if isinstance(v, dict):
         if not {"table", "column"} <= set(v) or not set(v) <= _TABLE_KEYS:
-            raise PydanticCustomError("ref", "a reference table is written {{table: file.csv, column: name}} "
-                                      "(optionally over: t or the path variable), got {got}", {"got": repr(v)})
+            raise PydanticCustomError("ref", "a reference table is a mapping with the keys table (a CSV file) and "
+                                      "column, and optionally over (t or the path variable); got {got}",
+                                      {"got": repr(v)})
         if not all(isinstance(v[k], str) for k in v):
             raise PydanticCustomError("ref", "table, column and over are strings, got {got}", {"got": repr(v)})
         return v

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BeforeValidator, Field, WithJsonSchema, model_validator
+from pydantic import BeforeValidator, Field, ValidationInfo, WithJsonSchema, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
 from hilo_cli.spec.base import MATRIX_SCHEMA, Matrix, Refs, Strict, check_expr_or_number, check_matrix
@@ -128,6 +128,13 @@ class FreeDt(Strict):
     min: float = Field(gt=0, description="Smallest interval in seconds.")
     max: float = Field(gt=0, description="Largest interval in seconds.")
 
+    @field_validator("max")
+    @classmethod
+    def _order(cls, v, info: ValidationInfo):
+        if "min" in info.data and v < info.data["min"]:
+            raise PydanticCustomError("free_dt", "max ({mx}) is below min ({mn})", {"mx": v, "mn": info.data["min"]})
+        return v
+
 
 class NMPC(Strict):
     """Nonlinear model predictive control by multiple shooting over the model's discretization."""
@@ -154,14 +161,14 @@ class NMPC(Strict):
     warm_start: bool = Field(True, description="Start each solve from the previous solution (primal and dual, "
                                                "shifted by one step). Default: true.")
 
-    @model_validator(mode="after")
-    def _horizons(self):
-        if self.control_horizon is not None and self.control_horizon > self.horizon:
+    @field_validator("control_horizon")
+    @classmethod
+    def _control_horizon(cls, v, info: ValidationInfo):
+        n = info.data.get("horizon")
+        if v is not None and n is not None and v > n:
             raise PydanticCustomError("horizon", "control_horizon ({nc}) may not exceed horizon ({n})",
-                                      {"nc": self.control_horizon, "n": self.horizon})
-        if self.free_dt is not None and self.free_dt.min > self.free_dt.max:
-            raise PydanticCustomError("free_dt", "free_dt.min is above free_dt.max", {})
-        return self
+                                      {"nc": v, "n": n})
+        return v
 
 
 def _weight_or_dare(v: Any) -> Any:

@@ -1,0 +1,14 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {}, v: {}}
+  inputs: {a: {min: -1, max: 1}}
+  equations: |
+    dx/dt = v
+    dv/dt = a
+controller:
+  type: nmpc
+  horizon: 5
+  control_horizon: 8
+  stage_cost: [{var: v}]

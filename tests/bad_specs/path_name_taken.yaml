@@ -1,0 +1,13 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {}, v: {}}
+  inputs: {a: {min: -1, max: 1}}
+  equations: |
+    dx/dt = v
+    dv/dt = a
+controller:
+  type: nmpc
+  path: {name: x}
+  stage_cost: [{var: v}]

@@ -1,0 +1,15 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {}, v: {}}
+  inputs: {a: {min: -1, max: 1}}
+  equations: |
+    dx/dt = v
+    dv/dt = a
+controller:
+  type: pid
+  measure: speed
+  input: a
+  setpoint: 1
+  kp: 1
