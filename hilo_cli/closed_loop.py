@@ -69,6 +69,8 @@ def _reference_fn(problem: Problem):
                 e = table_reference(r, env, problem.smap, path, problem.base_dir)
             else:
                 e = ca.SX(r)
+            if ctrl.path is not None and ctrl.path.end is not None:  # as the controller sees it: held at end
+                e = ca.substitute(ca.SX(e), theta, ca.fmin(theta, ctrl.path.end))
             if ca.depends_on(ca.SX(e), ca.vertcat(m.x[:plant.nx], m.u, m.z)):
                 continue
             names.append(f"ref_{v}")

@@ -5,7 +5,8 @@ hilo: 1
 name: bike_path_following
 description: >
   The car follows px = 30 - 14 cos(theta), py = 30 - 16 sin(theta) from a standstill; theta' = u_pf >= 0.1
-  and u_pf tracks 1, so the controller decides when to be where on the path. The path ends at theta = 2 pi.
+  and u_pf tracks 1, so the controller decides when to be where on the path. One lap (theta = 2 pi) takes
+  about 7.6 s. (With path.end set, the references hold the path's last point from there on.)
 
 model:
   time: continuous
@@ -31,8 +32,7 @@ model:
 controller:
   type: nmpc
   horizon: 20
-  path: {name: theta, start: 0, end: 6.283185307179586, speed_min: 0.1, speed_max: 2, speed_ref: 1,
-         speed_weight: 1}
+  path: {name: theta, start: 0, speed_min: 0.1, speed_max: 2, speed_ref: 1, speed_weight: 1}
   stage_cost:
     - {vars: [px, py], ref: ["30 - 14*cos(theta)", "30 - 16*sin(theta)"], weight: [10, 10]}
     - {vars: [a, delta], weight: [1.0e-3, 1.0e-3]}
@@ -40,4 +40,4 @@ controller:
     - {vars: [px, py], ref: ["30 - 14*cos(theta)", "30 - 16*sin(theta)"], weight: [10, 10]}
 
 simulation:
-  steps: 200
+  steps: 160

@@ -203,18 +203,34 @@ def test_reference_table_gives_the_same_loop_as_the_expression(tmp_path):
     np.testing.assert_allclose(b.refs["ref_px"], 30 - 14 * np.cos(b.t[:-1]), atol=1e-4)
 
 
-def test_path_following_reaches_the_end_of_the_path():
+def path_error(res, theta):
+    return np.hypot(res.X[:-1, 0] - (30 - 14 * np.cos(theta)), res.X[:-1, 1] - (30 - 16 * np.sin(theta)))
+
+
+def test_path_following_completes_the_lap():
     res = run_closed_loop(load_problem(PROBLEMS / "bike_path_following.yaml"))
     assert res.success
     theta = res.extra["theta"]
     assert np.all(np.diff(theta) >= 0.1 * 0.05 - 1e-9)  # the path speed stays above speed_min
+    assert theta[-1] >= 2 * np.pi  # the end of the path (one lap) is reached
+    assert path_error(res, theta).max() < 0.2  # the car stays within 0.2 m of its point on the path
+    assert np.median(res.extra["theta_speed"][20:]) == pytest.approx(1.0, abs=0.05)  # near speed_ref
+    np.testing.assert_allclose(res.refs["ref_px"], 30 - 14 * np.cos(theta), atol=1e-12)
+
+
+def test_path_end_holds_the_last_point():
+    res = run_closed_loop(load_problem(PROBLEMS / "bike_path_following.yaml",
+                                       ["controller.path.end=6.283185307179586", "simulation.steps=200"]))
+    assert res.success
+    theta = res.extra["theta"]
     end = np.argmax(theta >= 2 * np.pi)
-    assert end > 0  # the end of the path is reached
+    assert end > 0
     th = np.minimum(theta, 2 * np.pi)
-    err = np.hypot(res.X[:-1, 0] - (30 - 14 * np.cos(th)), res.X[:-1, 1] - (30 - 16 * np.sin(th)))
-    assert err[:end].max() < 0.2  # tracking error while on the path
-    assert np.hypot(res.X[-1, 0] - 16, res.X[-1, 1] - 30) < 1e-2  # and the car stops at its end point
-    assert np.median(res.extra["theta_speed"][20:end]) == pytest.approx(1.0, abs=0.05)  # near speed_ref
+    assert path_error(res, th)[:end].max() < 0.2
+    assert np.hypot(res.X[-1, 0] - 16, res.X[-1, 1] - 30) < 1e-2  # the car stops at the path's end point
+    # the recorded references are what the controller tracked: held at the end point past the end
+    np.testing.assert_allclose(res.refs["ref_px"], 30 - 14 * np.cos(th), atol=1e-12)
+    np.testing.assert_allclose(res.refs["ref_py"][end:], 30.0, atol=1e-9)
 
 
 def test_minimum_time_problem_finds_the_analytic_optimum():

@@ -56,7 +56,8 @@ BIKE = Problem("bike_setpoint", 0.05, 20, 100, np.zeros(4), np.array([-1.0, -0.5
 PATH = Problem("bike_path_following", 0.05, 20, 200, np.array([16.0, 30.0, 0.0, -math.pi / 2]),
                np.array([-10.0, -0.6]), np.array([10.0, 0.6]),
                path={"min": 0.1, "max": 2.0, "ref": 1.0, "weight": 1.0, "end": 2 * math.pi},
-               spec="problems/bike_path_following.yaml")
+               spec="problems/bike_path_following.yaml",
+               overrides=["controller.path.end=6.283185307179586", "simulation.steps=200"])
 
 
 def rk4_step(dt: float) -> ca.Function:

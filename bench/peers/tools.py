@@ -24,7 +24,7 @@ class HiloTool:
         from hilo_cli.controllers import make_controller
         from hilo_cli.problem import load_problem
 
-        self.c = make_controller(load_problem(ROOT / prob.spec, overrides))
+        self.c = make_controller(load_problem(ROOT / prob.spec, prob.overrides + overrides))
         self.last = None
 
     def step(self, x):
