@@ -81,13 +81,13 @@ class BufferedStep:
             self.buf.set_res(i, memoryview(r))
         self.accept, self.real_time = accept, real_time
 
-    def __call__(self, w0, lw0, lg0, p):
-        for a, v in zip(self.args, (w0, lw0, lg0, p)):
-            a[:] = v
+    def run(self):
+        """Call with the inputs already in ``args``; the results are views of ``res`` (valid until the next
+        call)."""
         self.trigger()
         w, lw, lg, f, du, pr, prx = self.res
         # a converged step meets the KKT conditions; a real-time iteration (not converged by design) must
         # at least respect the bounds, which its QP keeps when it is solved
-        ok = bool(np.all(np.isfinite(w)) and prx[0] <= self.accept and
-                  (self.real_time or (du[0] <= self.accept and pr[0] <= self.accept)))
-        return w.copy(), lw.copy(), lg.copy(), float(f[0]), ok, (1 if self.real_time else -1)
+        ok = bool(prx[0] <= self.accept and (self.real_time or (du[0] <= self.accept and pr[0] <= self.accept))
+                  and np.isfinite(f[0]))
+        return w, lw, lg, float(f[0]), ok, (1 if self.real_time else -1)

@@ -83,7 +83,8 @@ class NMPC:
         self.model, self.ctrl = model, ctrl
         self.plant_nx = model.nx if plant_nx is None else plant_nx
         self.plant_nu = model.nu if plant_nu is None else plant_nu
-        self.tr = tr = Transcription(model, objective, ctrl)
+        # x_0 as a parameter makes the SQP's QPs smaller; IPOPT and fatrop (structure detection) keep the variable
+        self.tr = tr = Transcription(model, objective, ctrl, fix_x0=ctrl.solver.name == "sqpmethod")
         self.warm_start = ctrl.warm_start
         self._w_shift, self._g_shift = tr.w.shift_map(), tr.g.shift_map()
         name, opts = solver_options(ctrl, tr)
@@ -107,24 +108,48 @@ class NMPC:
         if self.prev is not None and self.warm_start:
             w, lw, lg = self.prev
             w0 = w[self._w_shift]
-            w0[self.tr.x_idx[0]] = xc
+            if not self.tr.fix_x0:
+                w0[self.tr.x_idx[0]] = xc
             return w0, lw[self._w_shift], lg[self._g_shift]
         n, ng = len(self.tr.w.labels), len(self.tr.g.labels)
         return self.tr.initial_guess(xc, z0), np.zeros(n), np.zeros(ng)
 
+    def _solve_compiled(self, xc: np.ndarray, t: float, z0: np.ndarray):
+        """The warm start is shifted straight from the last result into the compiled function's inputs."""
+        cs, m = self._compiled, self.model
+        w0, lw0, lg0, p = cs.args
+        if self.prev is not None and self.warm_start:
+            np.take(cs.res[0], self._w_shift, out=w0)
+            np.take(cs.res[1], self._w_shift, out=lw0)
+            np.take(cs.res[2], self._g_shift, out=lg0)
+            if not self.tr.fix_x0:
+                w0[self.tr.x_idx[0]] = xc
+        else:
+            w0[:] = self.tr.initial_guess(xc, z0)
+            lw0[:] = 0.0
+            lg0[:] = 0.0
+        nx = len(xc)
+        p[:nx] = xc
+        p[nx:-1] = m.p_values
+        p[-1] = t
+        w, lw, lg, f, ok, iters = cs.run()
+        self.prev = (w, lw, lg)
+        return w, lw, lg, f, ok, iters
+
     def solve(self, x: np.ndarray, t: float = 0.0, z0: np.ndarray | None = None) -> tuple[np.ndarray, SolveInfo]:
         m, tr = self.model, self.tr
         z0 = m.z0 if z0 is None else z0
-        xc = np.concatenate([x, self.internal])
-        p = np.concatenate([xc, m.p_values, [t]])
-        w0, lw0, lg0 = self._guess(xc, z0)
+        xc = np.concatenate([x, self.internal]) if len(self.internal) else np.asarray(x, dtype=float)
+        self._x0 = xc
         start = time.perf_counter()
         if self._compiled is not None:
-            w, lw, lg, f, ok, iters = self._compiled(w0, lw0, lg0, p)
+            w, lw, lg, f, ok, iters = self._solve_compiled(xc, t, z0)
             rti = self.ctrl.solver.real_time_iteration
             status = ("Real_Time_Iteration" if rti else "Solve_Succeeded") if ok else \
                 ("Bounds_Violated" if rti else "KKT_Tolerance_Not_Met")
         else:
+            p = np.concatenate([xc, m.p_values, [t]])
+            w0, lw0, lg0 = self._guess(xc, z0)
             try:
                 sol = self.solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg,
                                   ubg=tr.ubg)
@@ -156,7 +181,7 @@ class NMPC:
         u_full = w[tr.u_idx[0]]
         extra = {}
         if self.plant_nx < m.nx:
-            x1 = w[tr.x_idx[1]]
+            x1 = w[tr.x_idx[0 if tr.fix_x0 else 1]]
             self.internal = x1[self.plant_nx:]
             extra.update({n: float(v) for n, v in zip(m.states[self.plant_nx:], xc[self.plant_nx:])})
             extra.update({n: float(v) for n, v in zip(m.inputs[self.plant_nu:], u_full[self.plant_nu:])})
@@ -169,7 +194,8 @@ class NMPC:
 
     def predicted_states(self) -> np.ndarray:
         """The states x_0..x_N of the last solution, (N + 1) x nx."""
-        return self.last_solution[self.tr.x_idx]
+        X = self.last_solution[self.tr.x_idx]
+        return np.vstack([self._x0, X]) if self.tr.fix_x0 else X
 
     def predicted_inputs(self) -> np.ndarray:
         """The inputs over the horizon (held after the control horizon), N x nu."""

@@ -49,7 +49,10 @@ class Layout:
 
 
 class Transcription:
-    def __init__(self, model: DynamicModel, objective: ControlObjective, ctrl):
+    """``fix_x0``: x_0 is the parameter itself rather than a variable held by an equality (fewer variables;
+    fatrop's structure detection wants the variable)."""
+
+    def __init__(self, model: DynamicModel, objective: ControlObjective, ctrl, fix_x0: bool = False):
         m = self.model = model
         N = self.N = ctrl.horizon
         Nc = self.Nc = ctrl.control_horizon or N
@@ -62,6 +65,9 @@ class Transcription:
         self.collocation = coll
         x0p, pp, t0p = ca.MX.sym("x0", m.nx), ca.MX.sym("p", m.np_), ca.MX.sym("t0")
         X = [ca.MX.sym(f"x_{k}", m.nx) for k in range(N + 1)]
+        self.fix_x0 = fix_x0
+        if fix_x0:
+            X[0] = x0p
         Z = [ca.MX.sym(f"z_{k}", m.nz) for k in range(N + 1)]
         U = [ca.MX.sym(f"u_{k}", m.nu) for k in range(Nc)]
         w, g = self.w, self.g = Layout(), Layout()
@@ -73,8 +79,9 @@ class Transcription:
         t = t0p
         self.x_idx, self.u_idx, self.dt_idx = [], [], []
         for k in range(N):
-            self.x_idx.append(w.add(X[k], k, "x", -free_inf if k == 0 else m.bounds["x"][0],
-                                    free_inf if k == 0 else m.bounds["x"][1]))
+            if k > 0 or not fix_x0:
+                self.x_idx.append(w.add(X[k], k, "x", -free_inf if k == 0 else m.bounds["x"][0],
+                                        free_inf if k == 0 else m.bounds["x"][1]))
             if m.nz:
                 w.add(Z[k], k, "z", *m.bounds["z"])
             if k < Nc:
@@ -97,7 +104,7 @@ class Transcription:
             g.add(X[k + 1] - xf, k, "gap", 0.0, 0.0)
             if colloc:
                 g.add(res, k, "coll", 0.0, 0.0)
-            if k == 0:
+            if k == 0 and not fix_x0:
                 g.add(X[0] - x0p, 0, "init", 0.0, 0.0)
             if m.nz:
                 g.add(galg(t, X[k], Z[k], uk, pp), k, "alg", 0.0, 0.0)
@@ -116,7 +123,7 @@ class Transcription:
         if final.n:
             J = J + self._constrain(final, np.ones(final.n, dtype=bool), final.fn(t, X[N], Z[N], pp), N, "final")
         J = J + objective.terminal(t, X[N], Z[N], pp)
-        self.x_idx = np.array(self.x_idx)
+        self.x_idx = np.array(self.x_idx)  # rows x_0..x_N, or x_1..x_N when x_0 is fixed
         self.u_idx = np.array(self.u_idx)
         self.dt_idx = np.array(self.dt_idx, dtype=int)
         self.lbw, self.ubw = w.bounds()
