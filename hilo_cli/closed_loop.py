@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from hilo_cli.nmpc import SolveInfo
+from hilo_cli.objective import DT
 from hilo_cli.problem import Problem
 from hilo_cli.simulator import Plant
 
@@ -40,41 +41,19 @@ class LoopResult:
 
 
 def _reference_fn(problem: Problem):
-    """Columns ref_<var> for NMPC cost terms whose references depend only on time and parameters (and the
-    path variable, evaluated along the controller's path)."""
-    ctrl = problem.spec.controller
-    if ctrl is None or ctrl.type != "nmpc":
+    """Columns ref_<var> for the NMPC's stage-cost references that depend only on time, parameters and
+    the path variable (recorded as the controller saw them: held at the path's end)."""
+    obj = problem.objective
+    if obj is None or not obj.references:
         return [], None
-    from hilo_cli.dynamics import parse_at
-    from hilo_cli.references import table_reference
-    from hilo_cli.symbolic import to_casadi
-
-    m = problem.controller_model
-    plant = problem.model
-    env = m.env()
+    m, plant = problem.controller_model, problem.model
     theta = m.x[plant.nx:]
     names, exprs = [], []
-    for i, term in enumerate(ctrl.stage_cost):
-        if term.expr is not None:
+    for name, e in obj.references.items():
+        if ca.depends_on(e, ca.vertcat(m.x[:plant.nx], m.u, m.z, DT)):
             continue
-        vars_ = [term.var] if term.var is not None else term.vars
-        refs = term.ref if isinstance(term.ref, list) else [term.ref] * len(vars_)
-        for j, (v, r) in enumerate(zip(vars_, refs)):
-            if f"ref_{v}" in names:
-                continue
-            path = ("controller", "stage_cost", i, "ref") + ((j,) if isinstance(term.ref, list) else ())
-            if isinstance(r, str):
-                e = to_casadi(parse_at(r, problem.smap, path), env)
-            elif isinstance(r, dict):
-                e = table_reference(r, env, problem.smap, path, problem.base_dir)
-            else:
-                e = ca.SX(r)
-            if ctrl.path is not None and ctrl.path.end is not None:  # as the controller sees it: held at end
-                e = ca.substitute(ca.SX(e), theta, ca.fmin(theta, ctrl.path.end))
-            if ca.depends_on(ca.SX(e), ca.vertcat(m.x[:plant.nx], m.u, m.z)):
-                continue
-            names.append(f"ref_{v}")
-            exprs.append(e)
+        names.append(f"ref_{name}")
+        exprs.append(e)
     if not names:
         return [], None
     return names, ca.Function("refs", [m.t, theta, m.p], [ca.vertcat(*exprs)])

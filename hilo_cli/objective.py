@@ -51,6 +51,7 @@ class ControlObjective:
     terminal: ca.Function  # e(t, x, z, p)
     path: Constraints
     final: Constraints  # terminal constraints, fn(t, x, z, p)
+    references: dict  # variable name -> its stage-cost reference expression (first term that names it)
 
 
 DT = ca.SX.sym("dt")
@@ -60,7 +61,8 @@ def _args(model: DynamicModel, with_u: bool = True) -> list:
     return [model.t, model.x, model.z] + ([model.u, model.p, DT] if with_u else [model.p])
 
 
-def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, base_dir: Path):
+def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, base_dir: Path,
+          references: dict | None = None):
     if term.expr is not None:
         p = path + ("expr",)
         node = parse_at(term.expr, smap, p)
@@ -91,15 +93,18 @@ def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, ba
             ref_exprs.append(table_reference(r, env, smap, rp, base_dir))
         else:
             ref_exprs.append(r)
+    if references is not None:
+        for name, r in zip(names, ref_exprs):
+            references.setdefault(name, ca.SX(r))
     W = weight_matrix(term.weight, len(names), smap, path + ("weight",), base_dir)
     e = ca.vertcat(*exprs) - ca.vertcat(*ref_exprs)
     return ca.bilin(ca.DM(W), e, e)
 
 
-def _cost(terms, model, env, smap, path, base_dir, terminal: bool):
+def _cost(terms, model, env, smap, path, base_dir, terminal: bool, references: dict | None = None):
     total = ca.SX(0)
     for i, term in enumerate(terms):
-        expr = _term(term, model, env, smap, path + (i,), base_dir)
+        expr = _term(term, model, env, smap, path + (i,), base_dir, references)
         if terminal and model.nu and ca.depends_on(expr, model.u):
             raise SpecError("a terminal cost cannot depend on inputs (there is no input at the end of the horizon)",
                             smap.locate(path + (i,)), dotted(path + (i,)), hint="move the term to stage_cost")
@@ -156,7 +161,8 @@ def build_objective(ctrl, model: DynamicModel, smap: SourceMap, base_dir: Path,
     if clamp is not None:
         env = {k: ca.substitute(ca.SX(v), clamp[0], clamp[1]) for k, v in env.items()}
     stage_env = {**env, "dt": DT}
-    l = _cost(ctrl.stage_cost, model, stage_env, smap, ("controller", "stage_cost"), base_dir, False)
+    references: dict = {}
+    l = _cost(ctrl.stage_cost, model, stage_env, smap, ("controller", "stage_cost"), base_dir, False, references)
     if extra_stage_cost is not None:
         l = l + extra_stage_cost
     e = _cost(ctrl.terminal_cost, model, env, smap, ("controller", "terminal_cost"), base_dir, True)
@@ -169,4 +175,5 @@ def build_objective(ctrl, model: DynamicModel, smap: SourceMap, base_dir: Path,
         path=_constraints(ctrl.constraints, model, stage_env, smap, ("controller", "constraints"), False),
         final=_constraints(ctrl.terminal_constraints, model, env, smap, ("controller", "terminal_constraints"),
                            True),
+        references=references,
     )
