@@ -37,6 +37,13 @@ HILO_CONFIGS = {
                               "controller.solver.compile=true"],
     "hilo RTI rk4 compiled": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
                               "controller.solver.compile=true", "controller.solver.real_time_iteration=true"],
+    "hilo sqp rk4 single shooting compiled": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+                                              "controller.transcription=single_shooting",
+                                              "controller.solver.compile=true"],
+    "hilo RTI rk4 single shooting compiled": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+                                              "controller.transcription=single_shooting",
+                                              "controller.solver.compile=true",
+                                              "controller.solver.real_time_iteration=true"],
     # the exact Hessian, not convexified: faster where the QPs stay convex (the set point), unsafe elsewhere
     "hilo sqp rk4 compiled, exact Hessian": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
                                              "controller.solver.compile=true",

@@ -63,8 +63,9 @@ def solver_options(ctrl, tr: Transcription) -> tuple[str, dict]:
                      "print_header": False, "print_iteration": False, "print_status": False,
                      "tol_pr": s.tol, "tol_du": s.tol, "max_iter": 1 if s.real_time_iteration else s.max_iter,
                      # an indefinite Hessian (any nonconvex problem) makes the QP nonconvex, which qrqp cannot
-                     # solve: clip its negative eigenvalues (block by block, cheap on small problems)
-                     "convexify_strategy": "eigen-clip"})
+                     # solve: clip its negative eigenvalues (block by block, cheap on small problems). On the
+                     # dense Hessian of single shooting CasADi's convexification broke the solve (no status)
+                     "convexify_strategy": "none" if tr.single else "eigen-clip"})
     for key, val in s.options.items():
         if key in CASADI_OPTIONS or s.name == "sqpmethod":
             opts[key] = val
@@ -140,7 +141,7 @@ class NMPC:
         m, tr = self.model, self.tr
         z0 = m.z0 if z0 is None else z0
         xc = np.concatenate([x, self.internal]) if len(self.internal) else np.asarray(x, dtype=float)
-        self._x0 = xc
+        self._x0, self._t0 = xc, t
         start = time.perf_counter()
         if self._compiled is not None:
             w, lw, lg, f, ok, iters = self._solve_compiled(xc, t, z0)
@@ -181,7 +182,7 @@ class NMPC:
         u_full = w[tr.u_idx[0]]
         extra = {}
         if self.plant_nx < m.nx:
-            x1 = w[tr.x_idx[0 if tr.fix_x0 else 1]]
+            x1 = self.predicted_states()[1]
             self.internal = x1[self.plant_nx:]
             extra.update({n: float(v) for n, v in zip(m.states[self.plant_nx:], xc[self.plant_nx:])})
             extra.update({n: float(v) for n, v in zip(m.inputs[self.plant_nu:], u_full[self.plant_nu:])})
@@ -194,6 +195,9 @@ class NMPC:
 
     def predicted_states(self) -> np.ndarray:
         """The states x_0..x_N of the last solution, (N + 1) x nx."""
+        if self.tr.single:
+            p = np.concatenate([self._x0, self.model.p_values, [self._t0]])
+            return np.array(self.tr.states(self.last_solution, p)).T
         X = self.last_solution[self.tr.x_idx]
         return np.vstack([self._x0, X]) if self.tr.fix_x0 else X
 

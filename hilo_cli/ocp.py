@@ -1,4 +1,4 @@
-"""Builder: the NMPC's optimal control problem transcribed by multiple shooting into an NLP.
+"""Builder: the NMPC's optimal control problem transcribed by multiple (or single) shooting into an NLP.
 
 Decision variables, stage by stage k = 0..N-1: x_k, then z_k (DAEs), u_k (only k < Nc: the input is held
 after the control horizon), the collocation values V_k, the interval dt_k (when optimized) and the slacks
@@ -7,6 +7,9 @@ the algebraic equations at the node, path constraints (with inputs at k = 0..N-1
 the collocation equations and the gap x_{k+1} - F(x_k, ...) = 0 (listed first in each stage); then the terminal constraints. The cost is
 sum_k l(t_k, x_k, z_k, u_k, p, dt_k) + e(t_N, x_N, z_N, p) + the slack penalties. Every entry of w and g
 carries a label (stage, kind, index) so that a solution can be shifted by one stage for the warm start.
+Single shooting keeps only the inputs (and intervals, slacks) as variables: the states are the step
+function applied from x_0, and their bounds become constraints. Smaller, denser QPs: on small problems the
+fastest choice for the SQP method.
 """
 
 from __future__ import annotations
@@ -65,7 +68,9 @@ class Transcription:
         self.collocation = coll
         x0p, pp, t0p = ca.MX.sym("x0", m.nx), ca.MX.sym("p", m.np_), ca.MX.sym("t0")
         X = [ca.MX.sym(f"x_{k}", m.nx) for k in range(N + 1)]
-        self.fix_x0 = fix_x0
+        # single shooting: the states are expressions of x_0 and the inputs, not variables
+        single = self.single = getattr(ctrl, "transcription", "multiple_shooting") == "single_shooting"
+        self.fix_x0 = fix_x0 = fix_x0 or single
         if fix_x0:
             X[0] = x0p
         Z = [ca.MX.sym(f"z_{k}", m.nz) for k in range(N + 1)]
@@ -78,10 +83,14 @@ class Transcription:
         J = 0
         t = t0p
         self.x_idx, self.u_idx, self.dt_idx = [], [], []
+        xlb, xub = m.bounds["x"]
+        bounded = np.flatnonzero(np.isfinite(xlb) | np.isfinite(xub)).tolist()
         for k in range(N):
-            if k > 0 or not fix_x0:
-                self.x_idx.append(w.add(X[k], k, "x", -free_inf if k == 0 else m.bounds["x"][0],
-                                        free_inf if k == 0 else m.bounds["x"][1]))
+            if single:
+                if k > 0 and bounded:
+                    g.add(X[k][bounded], k, "xbound", xlb[bounded], xub[bounded])
+            elif k > 0 or not fix_x0:
+                self.x_idx.append(w.add(X[k], k, "x", -free_inf if k == 0 else xlb, free_inf if k == 0 else xub))
             if m.nz:
                 w.add(Z[k], k, "z", *m.bounds["z"])
             if k < Nc:
@@ -101,7 +110,10 @@ class Transcription:
                 res, xf, _ = coll.equations(X[k], V, uk, pp, t, dtk)
             else:
                 xf = step(X[k], Z[k], uk, pp, t, dtk)[0]
-            g.add(X[k + 1] - xf, k, "gap", 0.0, 0.0)
+            if single:
+                X[k + 1] = xf
+            else:
+                g.add(X[k + 1] - xf, k, "gap", 0.0, 0.0)
             if colloc:
                 g.add(res, k, "coll", 0.0, 0.0)
             if k == 0 and not fix_x0:
@@ -114,7 +126,11 @@ class Transcription:
                                         "path0" if k == 0 else "path")
             J = J + objective.stage(t, X[k], Z[k], uk, pp, dtk)
             t = t + dtk
-        self.x_idx.append(w.add(X[N], N, "x", *m.bounds["x"]))
+        if single:
+            if bounded:
+                g.add(X[N][bounded], N, "xbound", xlb[bounded], xub[bounded])
+        else:
+            self.x_idx.append(w.add(X[N], N, "x", *m.bounds["x"]))
         if m.nz:
             w.add(Z[N], N, "z", *m.bounds["z"])
             g.add(galg(t, X[N], Z[N], U[Nc - 1], pp), N, "alg", 0.0, 0.0)
@@ -129,6 +145,8 @@ class Transcription:
         self.lbw, self.ubw = w.bounds()
         self.lbg, self.ubg = g.bounds()
         self.nlp = {"x": ca.vertcat(*w.parts), "p": ca.vertcat(x0p, pp, t0p), "f": J, "g": ca.vertcat(*g.parts)}
+        # the predicted states x_0..x_N (columns) from the decision variables, for either transcription
+        self.states = ca.Function("states", [self.nlp["x"], self.nlp["p"]], [ca.horzcat(*X)])
         self.equality = [bool(lo == hi) for lo, hi in zip(self.lbg, self.ubg)]
 
     def _constrain(self, c: Constraints, rows: np.ndarray, gvec, k: int, name: str):

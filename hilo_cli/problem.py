@@ -52,6 +52,14 @@ def nmpc_parts(spec: Spec, smap: SourceMap, model: DynamicModel, base: Path):
     if ctrl.free_dt is not None and model.time == "discrete":
         raise SpecError("free_dt needs a continuous-time model (a discrete model has its own step)",
                         smap.locate(("controller", "free_dt")), "controller.free_dt")
+    if ctrl.transcription == "single_shooting":
+        where = smap.locate(("controller", "transcription"))
+        if model.nz:
+            raise SpecError("single shooting needs a model without algebraic variables", where,
+                            "controller.transcription", hint="use multiple_shooting for DAEs")
+        if model.time == "continuous" and model.discretization.method == "collocation":
+            raise SpecError("single shooting needs an explicit discretization (collocation states are variables)",
+                            where, "controller.transcription", hint="set model.discretization.method to rk4")
     extra = clamp = None
     if ctrl.path is not None:
         from hilo_cli.path_following import augment

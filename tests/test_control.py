@@ -302,3 +302,38 @@ def test_real_time_iteration_tracks_the_converged_loop():
     res = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over))
     assert res.success and all(i.iterations == 1 for i in res.infos)
     np.testing.assert_allclose(res.X[:, 2], np.minimum(0.05 * np.arange(61), 2.0), atol=1e-6)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
+def test_single_shooting_gives_the_multiple_shooting_loop(solver):
+    for spec, over in (("bike_setpoint.yaml", ["simulation.steps=50", "model.discretization.method=rk4"]),
+                       ("lmpc_double_integrator.yaml", None), ("bike_path_following.yaml",
+                                                               ["simulation.steps=40", "model.discretization.method=rk4"])):
+        if over is None:  # state bounds (|vel| <= 0.6) become constraints under single shooting
+            text = (PROBLEMS / spec).read_text()
+            text = text.replace("  type: lmpc\n  horizon: 30\n  Q: [1, 0.1]\n  R: 0.01\n  P: dare\n  solver: {name: daqp}",
+                                "  type: nmpc\n  horizon: 30\n  stage_cost: [{vars: [pos, vel], weight: [1, 0.1]}, "
+                                "{var: u, weight: 0.01}]")
+            text = text.replace("steps: 120", "steps: 60").replace("  x0: {pos: 2, vel: 0}",
+                                                                   "  x0: {pos: 2, vel: 0}\n  discretization: {method: rk4}")
+            multi = problem_from_text(text + f"\n")
+            single = problem_from_text(text.replace("  type: nmpc", "  type: nmpc\n  transcription: single_shooting"))
+        else:
+            multi = load_problem(PROBLEMS / spec, over + [f"controller.solver.name={solver}"])
+            single = load_problem(PROBLEMS / spec, over + [f"controller.solver.name={solver}",
+                                                          "controller.transcription=single_shooting"])
+        a, b = run_closed_loop(multi), run_closed_loop(single)
+        assert a.success and b.success, spec
+        np.testing.assert_allclose(b.X, a.X, atol=1e-5, err_msg=spec)
+        if spec.startswith("lmpc"):
+            assert b.X[:, 1].min() >= -0.6 - 1e-7 and np.isclose(b.X[:, 1].min(), -0.6, atol=1e-6)
+
+
+def test_single_shooting_refuses_collocation_and_daes():
+    from hilo_cli.errors import SpecError
+
+    with pytest.raises(SpecError, match="explicit discretization"):
+        load_problem(PROBLEMS / "bike_setpoint.yaml", ["controller.transcription=single_shooting"])
+    with pytest.raises(SpecError, match="without algebraic variables"):
+        load_problem(PROBLEMS / "tank_dae.yaml", ["controller.transcription=single_shooting",
+                                                  "model.discretization.method=rk4"])

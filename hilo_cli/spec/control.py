@@ -154,6 +154,12 @@ class NMPC(Strict):
                                               "the horizon on states and outputs. Default: none.")
     path: PathVariable | None = Field(None, description="Path following: a virtual path variable and its speed. "
                                                         "Default: none.")
+    transcription: Literal["multiple_shooting", "single_shooting"] = Field(
+        "multiple_shooting", description="multiple_shooting: states at every step are variables, tied by the "
+                                         "discretization; single_shooting: only the inputs are, the states follow "
+                                         "from x_0 (explicit Runge-Kutta or discrete models, no DAEs); smaller "
+                                         "QPs, the fastest with solver sqpmethod on small problems. Default: "
+                                         "multiple_shooting.")
     free_dt: FreeDt | None = Field(None, description="Optimize the sampling intervals within bounds; the plant "
                                                      "then runs with the first optimized interval. Default: "
                                                      "fixed model.dt.")
