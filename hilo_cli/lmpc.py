@@ -15,7 +15,6 @@ import numpy as np
 import scipy.sparse as sp
 
 from hilo_cli.dynamics import DynamicModel
-from hilo_cli.errors import SpecError
 from hilo_cli.loader import SourceMap
 from hilo_cli.lqr import discrete_linear, riccati_gain, set_point, weights
 from hilo_cli.matrices import weight_matrix

@@ -316,7 +316,7 @@ def test_single_shooting_gives_the_multiple_shooting_loop(solver):
                                 "{var: u, weight: 0.01}]")
             text = text.replace("steps: 120", "steps: 60").replace("  x0: {pos: 2, vel: 0}",
                                                                    "  x0: {pos: 2, vel: 0}\n  discretization: {method: rk4}")
-            multi = problem_from_text(text + f"\n")
+            multi = problem_from_text(text + "\n")
             single = problem_from_text(text.replace("  type: nmpc", "  type: nmpc\n  transcription: single_shooting"))
         else:
             multi = load_problem(PROBLEMS / spec, over + [f"controller.solver.name={solver}"])

@@ -6,7 +6,6 @@ and rockit the model is augmented by hand with theta' = u_pf, exactly as hilo do
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
