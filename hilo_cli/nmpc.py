@@ -174,7 +174,7 @@ class NMPC:
                     ok, status = True, "Solve_Succeeded (KKT check)"
             if self.ctrl.solver.real_time_iteration:
                 inside = bool(np.all(w >= tr.lbw - 1e-6) and np.all(w <= tr.ubw + 1e-6))
-                ok = status in ("Solve_Succeeded", "Maximum_Iterations_Exceeded") and inside
+                ok = (status.startswith("Solve_Succeeded") or status == "Maximum_Iterations_Exceeded") and inside
                 status = "Real_Time_Iteration" if ok else status
         elapsed = time.perf_counter() - start
         self.prev = (w, lw, lg)
