@@ -1,0 +1,127 @@
+"""Condensing against an independent sparse formulation (states as variables) solved by another QP solver,
+on the paper's embedded problem (problems/lateral_car_hil.yaml)."""
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from hilo_cli.closed_loop import run_closed_loop
+from hilo_cli.condensing import condense, condense_controller
+from hilo_cli.problem import load_problem
+from helpers import PROBLEMS, matrix_text, problem_from_text
+
+SPEC = PROBLEMS / "lateral_car_hil.yaml"
+
+
+def lateral_matrices():
+    """The car's continuous matrices written out by hand and sampled by scipy (not by hilo)."""
+    vx, Iz, lf, lr, Cf, Cr = 1.5, 27.8e-6, 0.029, 0.033, 0.5942, 0.7462
+    Ac = np.array([[0, vx, 0], [0, 0, 1], [0, 0, -(lf * lf * Cf + lr * lr * Cr) / (vx * Iz)]])
+    Bc = np.array([[0], [0], [lf * Cf / Iz]])
+    M = sl.expm(np.block([[Ac, Bc], [np.zeros((1, 4))]]) * 0.015)
+    return M[:3, :3], M[:3, 3:]
+
+
+def sparse_solution(A, B, Q, R, P, N, x0, ulb, uub, xlb, xub, D=None, dlb=None, dub=None):
+    """The same MPC with the states as variables and the dynamics as equalities, solved by DAQP (qrqp reported
+    success on this ill-conditioned sparse problem with a point that broke the psi bound by 0.08)."""
+    nx, nu = B.shape
+    X = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
+    U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
+    J, g, lbg, ubg = 0, [X[0] - x0], [np.zeros(nx)], [np.zeros(nx)]
+    for k in range(N):
+        J += ca.bilin(ca.DM(Q), X[k], X[k]) + ca.bilin(ca.DM(R), U[k], U[k])
+        g.append(X[k + 1] - ca.mtimes(ca.DM(A), X[k]) - ca.mtimes(ca.DM(B), U[k]))
+        lbg.append(np.zeros(nx))
+        ubg.append(np.zeros(nx))
+        if D is not None:
+            g.append(ca.mtimes(ca.DM(D), X[k]))
+            lbg.append(dlb)
+            ubg.append(dub)
+    J += ca.bilin(ca.DM(P), X[N], X[N])
+    w = ca.vertcat(*[v for k in range(N) for v in (X[k], U[k])], X[N])
+    lbw = np.concatenate([np.concatenate([np.full(nx, -np.inf) if k == 0 else xlb, ulb]) for k in range(N)] + [xlb])
+    ubw = np.concatenate([np.concatenate([np.full(nx, np.inf) if k == 0 else xub, uub]) for k in range(N)] + [xub])
+    qp = ca.qpsol("sparse", "daqp", {"x": w, "f": J, "g": ca.vertcat(*g)}, {})
+    sol = qp(lbx=lbw, ubx=ubw, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+    assert qp.stats()["success"]
+    wv = np.array(sol["x"]).ravel()
+    Us = np.concatenate([wv[k * (nx + nu) + nx:(k + 1) * (nx + nu)] for k in range(N)])
+    return Us, float(sol["f"])
+
+
+def condensed_solution(qp, x0):
+    n = qp.H.shape[0]
+    lb, ub = qp.bounds(x0)
+    solver = ca.conic("condensed", "qpoases", {"h": ca.DM(qp.H).sparsity(), "a": ca.DM(qp.E).sparsity()},
+                      {"printLevel": "none"})
+    sol = solver(h=qp.H, g=qp.gradient(x0), a=qp.E, lbx=qp.u_lb, ubx=qp.u_ub, lba=lb, uba=ub, x0=np.zeros(n))
+    assert solver.stats()["success"]
+    return np.array(sol["x"]).ravel()
+
+
+def feasible_states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    # |psi| <= 0.08 and |omega| <= 0.5: the heading bound can hold from the first predicted step on
+    return [np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.08, 0.08), rng.uniform(-0.5, 0.5)]) for _ in range(n)]
+
+
+def test_condensed_qp_equals_the_sparse_formulation():
+    p = load_problem(SPEC)
+    qp = condense_controller(p)
+    A, B = lateral_matrices()
+    Q, R = np.diag([10, 1, 0.01]), np.eye(1)
+    P = sl.solve_discrete_are(A, B, Q, R)
+    assert qp.H.shape == (20, 20) and qp.E.shape == (20, 20)  # 20 psi bounds on x1..x20
+    eig = np.linalg.eigvalsh(qp.H)
+    assert eig.min() > 0 and 30 < eig.max() / eig.min() < 100  # the conditioning the embedded notes report
+    active = 0
+    for x0 in feasible_states(25):
+        Uc = condensed_solution(qp, x0)
+        Us, fs = sparse_solution(A, B, Q, R, P, 20, x0, np.array([-0.1]), np.array([0.1]),
+                                 np.array([-np.inf, -0.1, -np.inf]), np.array([np.inf, 0.1, np.inf]))
+        np.testing.assert_allclose(Uc, Us, atol=1e-7)
+        assert qp.cost(Uc, x0) == pytest.approx(fs, rel=1e-9, abs=1e-12)
+        X = qp.states(Uc, x0)
+        np.testing.assert_allclose(X[0], x0)
+        active += int(np.any(np.isclose(np.abs(Uc), 0.1)))
+    assert active >= 10  # the input bound binds in many of these states
+
+
+def test_matrices_and_equations_give_the_same_data():
+    A, B = lateral_matrices()
+    text = SPEC.read_text()
+    start, end = text.index("  parameters:"), text.index("  x0:")
+    lin = f"  linear:\n    A: {matrix_text(A)}\n    B: {matrix_text(B)}\n"
+    matrix_spec = text[:start] + lin + text[end:]
+    matrix_spec = matrix_spec.replace("  time: continuous", "  time: discrete")
+    a = condense_controller(load_problem(SPEC))
+    b = condense_controller(problem_from_text(matrix_spec))
+    for name in ("H", "F", "E", "L", "lb0", "ub0", "u_lb", "u_ub"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=1e-12, err_msg=name)
+
+
+def test_general_linear_constraints():
+    A, B = lateral_matrices()
+    Q, R = np.diag([10, 1, 0.01]), np.eye(1)
+    P = sl.solve_discrete_are(A, B, Q, R)
+    D = np.array([[0.0, 0.0, 1.0]])  # |omega| <= 0.5 at k = 0..N-1
+    qp = condense(A, B, Q, R, P, 20, -0.1, 0.1, [-np.inf, -0.1, -np.inf], [np.inf, 0.1, np.inf], D=D,
+                  d_lb=[-0.5], d_ub=[0.5])
+    x0 = np.array([0.3, 0.0, 0.4])
+    Uc = condensed_solution(qp, x0)
+    Us, _ = sparse_solution(A, B, Q, R, P, 20, x0, np.array([-0.1]), np.array([0.1]),
+                            np.array([-np.inf, -0.1, -np.inf]), np.array([np.inf, 0.1, np.inf]), D=D,
+                            dlb=np.array([-0.5]), dub=np.array([0.5]))
+    np.testing.assert_allclose(Uc, Us, atol=1e-7)
+    X = qp.states(Uc, x0)
+    assert np.abs(X[:-1, 2]).max() <= 0.5 + 1e-9 and np.isclose(np.abs(X[:-1, 2]).max(), 0.5, atol=1e-6)
+
+
+def test_lateral_car_closed_loop_matches_the_reference_cost():
+    res = run_closed_loop(load_problem(SPEC))
+    assert res.success
+    cost = float(np.sum(10 * res.X[:-1, 0] ** 2 + res.X[:-1, 1] ** 2 + 0.01 * res.X[:-1, 2] ** 2 + res.U[:, 0] ** 2))
+    assert cost == pytest.approx(44.84, abs=0.01)  # the exact closed loop's stage-cost sum (embedded notes)
+    assert np.abs(res.U).max() <= 0.1 + 1e-9 and np.abs(res.X[:, 1]).max() <= 0.1 + 1e-7
