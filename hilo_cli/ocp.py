@@ -69,7 +69,7 @@ class Transcription:
         x0p, pp, t0p = ca.MX.sym("x0", m.nx), ca.MX.sym("p", m.np_), ca.MX.sym("t0")
         X = [ca.MX.sym(f"x_{k}", m.nx) for k in range(N + 1)]
         # single shooting: the states are expressions of x_0 and the inputs, not variables
-        single = self.single = getattr(ctrl, "transcription", "multiple_shooting") == "single_shooting"
+        single = self.single = ctrl.transcription == "single_shooting"
         self.fix_x0 = fix_x0 = fix_x0 or single
         if fix_x0:
             X[0] = x0p
