@@ -161,6 +161,38 @@ def linearize(spec: Path = typer.Argument(..., help="The spec file."),
 
 
 @app.command()
+def codegen(spec: Path = typer.Argument(..., help="The spec file (an lmpc controller)."),
+            out: Path = typer.Option(..., "--out", help="Folder for the generated sources."),
+            precision: str = typer.Option("double", "--precision", help="double or single."),
+            outer: int = typer.Option(2, "--outer", min=1, help="Augmented-Lagrangian iterations."),
+            inner: int = typer.Option(10, "--inner", min=1, help="Fast-gradient iterations per outer one."),
+            set_: Optional[List[str]] = SetOption) -> None:
+    """Generate a C99 solver (no heap, fixed iterations) for a spec's linear MPC.
+
+    Writes <name>.h and <name>.c: augmented Lagrangian with Nesterov's fast gradient method."""
+    from hilo_cli.errors import Location
+    from hilo_cli.problem import load_problem
+
+    try:
+        problem = load_problem(spec, set_ or [])
+        if problem.spec.controller is None or problem.spec.controller.type != "lmpc":
+            raise SpecError("code generation needs an lmpc controller", problem.smap.locate(("controller",)),
+                            "controller", hint="write controller: {type: lmpc, ...}")
+        if precision not in ("double", "single"):
+            raise SpecError(f"precision is double or single, got '{precision}'", Location(f"--precision {precision}"))
+        from hilo_cli.condensing import condense_controller
+
+        qp = condense_controller(problem)
+    except SpecError as e:
+        _fail(e)
+    from hilo_cli.codegen import FgmSettings, render, write
+
+    name = "".join(c if c.isalnum() else "_" for c in problem.spec.name).lower()
+    files = write(render(qp, name, str(spec), precision, FgmSettings(outer, inner)), out)
+    typer.echo("wrote " + ", ".join(str(f) for f in files))
+
+
+@app.command()
 def schema(out: Path = typer.Option(Path("schemas/hilo.schema.json"), "--out", help="Where to write it.")) -> None:
     """Write the JSON Schema of specs.
 

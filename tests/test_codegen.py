@@ -1,0 +1,154 @@
+"""The generated C solver (augmented Lagrangian + fast gradient): strict C99, no heap, clean under ASan and
+UBSan, deterministic, exact constants, and the fast gradient method's a-priori bound holds."""
+
+import ctypes
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from hilo_cli.codegen import FgmSettings, render, write
+from hilo_cli.condensing import condense, condense_controller
+from hilo_cli.problem import load_problem
+from helpers import PROBLEMS
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+
+
+def lateral_qp():
+    return condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
+
+
+def build(qp, tmp_path, precision="double", settings=None, name="lateral"):
+    files = write(render(qp, name, "problems/lateral_car_hil.yaml", precision, settings), tmp_path)
+    lib = tmp_path / f"lib{name}_{precision}.so"
+    subprocess.run(STRICT + ["-O2", "-fPIC", "-shared", str(tmp_path / f"{name}.c"), "-o", str(lib)], check=True)
+    so = ctypes.CDLL(str(lib))
+    real = ctypes.c_double if precision == "double" else ctypes.c_float
+
+    def solve(x0):
+        x, u = (real * len(x0))(*x0), (real * qp.H.shape[0])()
+        so[f"{name}_solve"](x, u)
+        return np.array(u[:])
+
+    return files, so, solve
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_strict_c99_and_no_heap(tmp_path, precision):
+    files, _, _ = build(lateral_qp(), tmp_path, precision)
+    for f in files:
+        text = f.read_text()
+        assert not re.search(r"\b(malloc|calloc|realloc|free)\s*\(", text) and "stdlib.h" not in text
+    assert "static const real H[NV * NV]" in files[1].read_text()  # constant data is const (flash)
+
+
+def test_clean_under_asan_and_ubsan(tmp_path):
+    write(render(lateral_qp(), "lateral", "spec", "double", FgmSettings(3, 20)), tmp_path)
+    (tmp_path / "main.c").write_text("""#include "lateral.h"
+#include <stdio.h>
+int main(void) {
+    double x[3] = {0.3, 0.0, 0.0}, u[20];
+    int k, it = 0;
+    lateral_init();
+    for (k = 0; k < 50; ++k) {
+        it += lateral_solve(x, u);
+        x[0] += 0.01 * x[1]; x[1] += 0.015 * x[2]; x[2] += 0.5 * u[0] - 0.1 * x[2];
+    }
+    printf("%d %.6f\\n", it, u[0]);
+    return 0;
+}
+""")
+    exe = tmp_path / "asan"
+    subprocess.run(STRICT + ["-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", str(tmp_path / "main.c"),
+                             str(tmp_path / "lateral.c"), "-o", str(exe)], check=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[0] == str(50 * 3 * 20)  # the fixed iteration bound
+
+
+def test_output_is_deterministic_and_constants_round_trip():
+    qp = lateral_qp()
+    a = render(qp, "lateral", "spec", "double")
+    assert a == render(qp, "lateral", "spec", "double")
+    body = re.search(r"static const real H\[NV \* NV\] = \{ (.*?) \};", a["lateral.c"]).group(1)
+    np.testing.assert_array_equal(np.array([float(v) for v in body.split(", ")]), qp.H.ravel())
+
+
+def exact(qp, x0):
+    import casadi as ca
+
+    s = ca.conic("exact", "qpoases", {"h": ca.DM(qp.H).sparsity(), "a": ca.DM(qp.E).sparsity()}, {"printLevel": "none"})
+    lb, ub = qp.bounds(x0)
+    return np.array(s(h=qp.H, g=qp.gradient(x0), a=qp.E, lbx=qp.u_lb, ubx=qp.u_ub, lba=lb, uba=ub)["x"]).ravel()
+
+
+@pytest.mark.parametrize("inner", [5, 20, 80])
+def test_fast_gradient_meets_its_a_priori_bound(tmp_path, inner):
+    """With only the input box (no general rows) the method is the fast gradient method, whose bound is
+    f(U_k) - f* <= (1 - sqrt(m/L))^k (f(U_0) - f* + m/2 |U_0 - U*|^2), m and L the extreme eigenvalues of H."""
+    full = lateral_qp()
+    import scipy.linalg as sl
+
+    from hilo_cli.lmpc import LinearMPC
+
+    p = load_problem(PROBLEMS / "lateral_car_hil.yaml")
+    mpc = LinearMPC(p.spec.controller, p.model, p.smap, p.base_dir)
+    qp = condense(mpc.A, mpc.B, mpc.Q, mpc.R, mpc.P, 20, -0.1, 0.1, np.full(3, -np.inf), np.full(3, np.inf))
+    assert qp.E.shape[0] == 0 and full.E.shape[0] == 20
+    eig = sl.eigvalsh(qp.H)
+    m, L = eig[0], eig[-1]
+    so_name = f"box{inner}"
+    files, so, solve = build(qp, tmp_path, "double", FgmSettings(1, inner), name=so_name)
+    f = lambda U, x0: 0.5 * U @ qp.H @ U + U @ qp.gradient(x0)  # noqa: E731
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x0 = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1), rng.uniform(-1, 1)])
+        so[f"{so_name}_init"]()
+        U = solve(x0)
+        Us = exact(qp, x0)
+        U0 = np.zeros_like(Us)
+        bound = (1 - np.sqrt(m / L)) ** inner * (f(U0, x0) - f(Us, x0) + m / 2 * np.sum((U0 - Us) ** 2))
+        assert f(U, x0) - f(Us, x0) <= bound + 1e-12
+        assert np.all(U >= -0.1 - 1e-15) and np.all(U <= 0.1 + 1e-15)  # the iterates stay in the box
+
+
+def test_more_iterations_approach_the_exact_solution(tmp_path):
+    qp = lateral_qp()
+    errors = []
+    for outer, inner in ((2, 10), (10, 50), (50, 200)):
+        _, so, solve = build(qp, tmp_path / f"{outer}", "double", FgmSettings(outer, inner))
+        worst = 0.0
+        for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3], [0.1, -0.06, -0.4]):
+            so.lateral_init()
+            worst = max(worst, np.abs(solve(np.array(x0)) - exact(qp, np.array(x0))).max())
+        errors.append(worst)
+    assert errors[0] > errors[1] > errors[2]
+
+
+def test_single_and_double_precision_agree(tmp_path):
+    qp = lateral_qp()
+    _, sd, solve_d = build(qp, tmp_path / "d", "double")
+    _, sf, solve_f = build(qp, tmp_path / "f", "single")
+    for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3]):
+        sd.lateral_init()
+        sf.lateral_init()
+        np.testing.assert_allclose(solve_f(np.array(x0)), solve_d(np.array(x0)), atol=1e-5)
+
+
+def test_cli_codegen(tmp_path):
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli import app
+
+    r = CliRunner().invoke(app, ["codegen", str(PROBLEMS / "lateral_car_hil.yaml"), "--out", str(tmp_path),
+                                 "--precision", "single", "--outer", "3", "--inner", "15"])
+    assert r.exit_code == 0, r.output
+    c = (tmp_path / "lateral_car_hil.c").read_text()
+    assert "#define OUTER 3" in c and "#define INNER 15" in c and "typedef float" in (tmp_path / "lateral_car_hil.h").read_text()
+    subprocess.run(STRICT + ["-c", str(tmp_path / "lateral_car_hil.c"), "-o", str(tmp_path / "x.o")], check=True)
+    r = CliRunner().invoke(app, ["codegen", str(PROBLEMS / "bike_setpoint.yaml"), "--out", str(tmp_path / "b")])
+    assert r.exit_code == 2 and "code generation needs an lmpc controller" in r.output
