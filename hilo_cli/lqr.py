@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from hilo_cli.dynamics import DynamicModel
@@ -37,8 +38,6 @@ def discrete_linear(model: DynamicModel, xr, ur, smap: SourceMap, kind: str = "d
                         hint="eliminate them by definitions, or use an nmpc controller")
     lin = linearize(model, xr, ur)
     A, B = lin["A"], lin["B"]
-    import casadi as ca
-
     f = ca.Function("f", [model.t, model.x, model.z, model.u, model.p], [model.f])
     fr = np.array(f(0.0, xr, model.z0, ur, model.p_values)).ravel()
     c = fr - xr if model.time == "discrete" else fr

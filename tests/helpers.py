@@ -19,6 +19,30 @@ def problem_from_text(text: str, base_dir: Path = Path("."), name: str = "test.y
     return Problem(base_dir / name, spec, smap, model, objective, "0" * 64, cmodel)
 
 
+# A three-state, two-input discrete linear system with coupled weights, shared by the LQ tests
+LQ_A = [[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, -0.1, 0.95]]
+LQ_B = [[0.0, 0.01], [0.1, 0.0], [0.02, 0.1]]
+LQ_Q = [[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.5]]
+LQ_R = [[0.3, 0.05], [0.05, 0.2]]
+
+
+def linear_spec(controller: str, bounds: str = "") -> str:
+    """A spec of the LQ test system with the given controller section; ``bounds`` go on the input u1."""
+    return f"""hilo: 1
+name: lin
+model:
+  time: discrete
+  dt: 0.1
+  states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
+  inputs: {{u1: {{{bounds}}}, u2: {{}}}}
+  linear:
+    A: {matrix_text(LQ_A)}
+    B: {matrix_text(LQ_B)}
+controller:
+{controller}
+"""
+
+
 def matrix_text(M) -> str:
     """A matrix as a YAML flow list of rows, every float written so that it round-trips."""
     import numpy as np

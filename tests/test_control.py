@@ -8,29 +8,10 @@ import pytest
 from hilo_cli.closed_loop import run_closed_loop
 from hilo_cli.controllers import make_controller
 from hilo_cli.problem import load_problem
-from helpers import PROBLEMS, bvls_reference, matrix_text, problem_from_text
+from helpers import LQ_A, LQ_B, LQ_Q, LQ_R, PROBLEMS, bvls_reference, linear_spec, matrix_text, problem_from_text
 
-A = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, -0.1, 0.95]])
-B = np.array([[0.0, 0.01], [0.1, 0.0], [0.02, 0.1]])
-Q = np.diag([2.0, 1.0, 0.5])
-R = np.array([[0.3, 0.05], [0.05, 0.2]])
+A, B, Q, R = (np.array(M) for M in (LQ_A, LQ_B, LQ_Q, LQ_R))
 
-
-
-def linear_spec(controller: str, bounds: str = "") -> str:
-    return f"""hilo: 1
-name: lin
-model:
-  time: discrete
-  dt: 0.1
-  states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
-  inputs: {{u1: {{{bounds}}}, u2: {{}}}}
-  linear:
-    A: {matrix_text(A)}
-    B: {matrix_text(B)}
-controller:
-{controller}
-"""
 
 
 LMPC = f"""  type: lmpc

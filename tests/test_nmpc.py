@@ -12,35 +12,20 @@ from typer.testing import CliRunner
 from hilo_cli.cli import app
 from hilo_cli.closed_loop import run_closed_loop
 from hilo_cli.nmpc import NMPC
-from helpers import PROBLEMS, bvls_reference, matrix_text, problem_from_text
+from helpers import LQ_A, LQ_B, LQ_Q, LQ_R, PROBLEMS, bvls_reference, linear_spec, matrix_text, problem_from_text
 
-A = np.array([[1.0, 0.1, 0.0], [0.0, 1.0, 0.1], [0.05, -0.1, 0.95]])
-B = np.array([[0.0, 0.01], [0.1, 0.0], [0.02, 0.1]])
-Q = np.diag([2.0, 1.0, 0.5])
-R = np.array([[0.3, 0.05], [0.05, 0.2]])
+A, B, Q, R = (np.array(M) for M in (LQ_A, LQ_B, LQ_Q, LQ_R))
 
 
 
 def lqr_spec(P, bounds=""):
-    return f"""hilo: 1
-name: lqr
-model:
-  time: discrete
-  dt: 0.1
-  states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
-  inputs: {{u1: {{{bounds}}}, u2: {{}}}}
-  linear:
-    A: {matrix_text(A)}
-    B: {matrix_text(B)}
-controller:
-  type: nmpc
+    return linear_spec(f"""  type: nmpc
   horizon: 8
   stage_cost:
     - {{vars: [x1, x2, x3], weight: {matrix_text(Q)}}}
     - {{vars: [u1, u2], weight: {matrix_text(R)}}}
   terminal_cost:
-    - {{vars: [x1, x2, x3], weight: {matrix_text(P)}}}
-"""
+    - {{vars: [x1, x2, x3], weight: {matrix_text(P)}}}""", bounds)
 
 
 def test_unconstrained_nmpc_first_input_is_lqr():
