@@ -9,7 +9,7 @@ double, 9 for float).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +21,17 @@ TEMPLATES = Path(__file__).resolve().parent.parent / "templates"
 
 
 @dataclass
-class FgmSettings:
-    outer: int = 2
+class Settings:
+    """What to generate; the spec's `codegen:` section, or the CLI's options."""
+
+    method: str = "dual_active_set"  # or "fgm"
+    precision: str = "single"
+    max_iter: int | None = None  # dual active set; default 4 nv
+    tol: float | None = None  # primal tolerance; default 1e-6 (double), 1e-5 (single)
+    outer: int = 2  # fgm
     inner: int = 10
-    mu: float | None = None  # penalty; default: lambda_max(H) / lambda_max(E'E), which balances the two
+    mu: float | None = None  # fgm penalty; default: lambda_max(H) / lambda_max(E'E), which balances the two
+    warm_start: bool = True
 
 
 def _fmt(values, precision: str) -> str:
@@ -38,48 +45,126 @@ def _fmt(values, precision: str) -> str:
     return ", ".join(repr(float(v)) if np.isfinite(v) else ("1e300" if v > 0 else "-1e300") for v in arr)
 
 
+def _ints(values) -> str:
+    return ", ".join(str(int(v)) for v in values)
+
+
 def _scalar(v: float, precision: str) -> str:
     return _fmt([v], precision)
 
 
-def render(qp: CondensedQP, name: str, spec: str, precision: str = "double",
-           settings: FgmSettings | None = None) -> dict[str, str]:
-    """The generated files by name: <name>.h and <name>.c."""
-    from jinja2 import Environment, FileSystemLoader, StrictUndefined
-
-    s = settings or FgmSettings()
+def _common(qp: CondensedQP, name: str, spec: str, precision: str) -> dict:
     nv, nx = qp.F.shape
     m = qp.E.shape[0]
     N = qp.Phi.shape[0] // nx - 1
-    nu = nv // N
+    return {"name": name, "version": __version__, "spec": spec, "prefix": name.upper(), "header": f"{name}.h",
+            "guard": f"{name.upper()}_H", "real": "double" if precision == "double" else "float",
+            "nx": nx, "nu": nv // N, "N": N, "nv": nv, "m": m, "rows_per_stage": (m // N) if m % N == 0 else 0}
+
+
+def _bounded(v, precision):
+    # infinite bounds are written as +-1e300 (double) or +-3e38 (float), so sums and clipping stay finite
+    big = 1e300 if precision == "double" else 3.0e38
+    return np.clip(v, -big, big)
+
+
+def _fgm_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
+    precision, m, nv = s.precision, ctx["m"], ctx["nv"]
     eig_h = np.linalg.eigvalsh(qp.H)
     EtE = qp.E.T @ qp.E if m else np.zeros((nv, nv))
     mu = s.mu if s.mu is not None else (eig_h[-1] / max(np.linalg.eigvalsh(EtE)[-1], 1e-300) if m else 0.0)
     lip = float(np.linalg.eigvalsh(qp.H + mu * EtE)[-1])
     beta = (np.sqrt(lip) - np.sqrt(eig_h[0])) / (np.sqrt(lip) + np.sqrt(eig_h[0]))
-    # infinite bounds are written as +-1e300 (double) or +-3.4e38 (float), so clipping stays finite
-    big = 1e300 if precision == "double" else 3.0e38
-
-    def bounded(v):
-        return np.clip(v, -big, big)
-
-    ctx = {
-        "name": name, "version": __version__, "spec": spec, "prefix": name.upper(), "header": f"{name}.h",
-        "guard": f"{name.upper()}_H", "real": "double" if precision == "double" else "float",
-        "nx": nx, "nu": nu, "N": N, "nv": nv, "m": m, "rows_per_stage": (m // N) if m % N == 0 else 0,
-        "outer": s.outer, "inner": s.inner,
+    return {
+        "outer": s.outer, "inner": s.inner, "iteration_text": "inner fast-gradient iterations, always outer x inner",
         "method_text": f"augmented Lagrangian ({s.outer} outer iterations, penalty {mu:.6g}) with Nesterov's fast "
                        f"gradient method ({s.inner} inner iterations, step 1/{lip:.6g}).",
-        "H": _fmt(qp.H, precision), "F": _fmt(qp.F, precision), "u_lb": _fmt(bounded(qp.u_lb), precision),
-        "u_ub": _fmt(bounded(qp.u_ub), precision), "E": _fmt(qp.E, precision), "L": _fmt(qp.L, precision),
-        "lb0": _fmt(bounded(qp.lb0), precision), "ub0": _fmt(bounded(qp.ub0), precision),
-        "step": _scalar(1.0 / lip, precision), "beta": _scalar(beta, precision), "mu": _scalar(mu, precision),
-        "lipschitz": f"{lip:.17g}",
-    }
-    env = Environment(loader=FileSystemLoader(str(TEMPLATES)), undefined=StrictUndefined, keep_trailing_newline=True,
-                      autoescape=False)
+        "H": _fmt(qp.H, precision), "F": _fmt(qp.F, precision), "u_lb": _fmt(_bounded(qp.u_lb, precision), precision),
+        "u_ub": _fmt(_bounded(qp.u_ub, precision), precision), "E": _fmt(qp.E, precision),
+        "L": _fmt(qp.L, precision), "lb0": _fmt(_bounded(qp.lb0, precision), precision),
+        "ub0": _fmt(_bounded(qp.ub0, precision), precision), "step": _scalar(1.0 / lip, precision),
+        "beta": _scalar(beta, precision), "mu": _scalar(mu, precision), "lipschitz": f"{lip:.17g}",
+        "tol": _scalar(tol, precision)}
+
+
+def das_data(qp: CondensedQP) -> dict[str, np.ndarray]:
+    """The least-distance form of the condensed QP: H = S'S with S lower triangular (the Cholesky factor of H
+    with the variables in reverse order), M = [I; E] S^-1, the bound shift K (its first nv rows H^-1 F) and the
+    bounds LO0, HI0 of M v (see templates/hilo_mpc_das.c.j2). S^-1 is lower triangular too, so M keeps the
+    causal structure of E (row k of the predicted states depends on u_0..u_k only): about half the entries of
+    an upper factor's M, and half the work of every constraint check."""
+    import scipy.linalg as sl
+
+    nv = qp.H.shape[0]
+    J = np.eye(nv)[::-1]
+    S = J @ sl.cholesky(J @ qp.H @ J, lower=False) @ J
+    Sinv = np.tril(sl.solve_triangular(np.tril(S), np.eye(nv), lower=True))
+    G = Sinv @ (Sinv.T @ qp.F)
+    M = np.vstack([Sinv, qp.E @ Sinv])
+    # entries that are zero by structure (E's causal pattern) come out as rounding noise: cut them
+    M[np.abs(M) < 1e-14 * np.abs(M).max(axis=1, keepdims=True)] = 0.0
+    K = np.vstack([G, qp.L + qp.E @ G])
+    return {"M": M, "K": K, "LO0": np.concatenate([qp.u_lb, qp.lb0]), "HI0": np.concatenate([qp.u_ub, qp.ub0])}
+
+
+def _das_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
+    d = das_data(qp)
+    precision, nv = s.precision, ctx["nv"]
+    M = d["M"]
+    first, last, packed, off = [], [], [], []
+    for row in M:
+        nz = np.flatnonzero(row)
+        a, b = (int(nz[0]), int(nz[-1]) + 1) if len(nz) else (0, 0)
+        off.append(len(packed))
+        first.append(a)
+        last.append(b)
+        packed.extend(row[a:b])
+    nnz = max(len(packed), 1)
+    max_iter = s.max_iter if s.max_iter is not None else 4 * nv
+    return {
+        "nr": M.shape[0], "max_iter": max_iter, "warm": int(s.warm_start), "tol": _scalar(tol, precision),
+        "tol_text": f"{tol:g}", "sing": _scalar(1e-10 if precision == "double" else 1e-5, precision),
+        "iteration_text": "active-set changes, at most " + str(max_iter),
+        "method_text": f"dual active-set on the least-distance form (at most {max_iter} iterations, tolerance "
+                       f"{tol:g}, {'warm start from the previous working set and its factor' if s.warm_start else 'cold start'}).",
+        "index_type": "unsigned short" if nnz < 65536 else "unsigned long", "nnz": nnz,
+        "M": _fmt(packed or [0.0], precision), "off": _ints(off), "first": _ints(first), "last": _ints(last),
+        "norm2": _fmt((M * M).sum(axis=1), precision),
+        "inv_norm": _fmt(1.0 / np.maximum(np.sqrt((M * M).sum(axis=1)), 1e-300), precision), "K": _fmt(d["K"], precision),
+        "lo0": _fmt(_bounded(d["LO0"], precision), precision), "hi0": _fmt(_bounded(d["HI0"], precision), precision)}
+
+
+TEMPLATE = {"fgm": "hilo_mpc_fgm.c.j2", "dual_active_set": "hilo_mpc_das.c.j2"}
+METHOD_CODE = {"fgm": 0, "dual_active_set": 1}  # as the board reports it in INFO
+
+
+def environment():
+    from jinja2 import Environment, FileSystemLoader, StrictUndefined
+
+    return Environment(loader=FileSystemLoader(str(TEMPLATES)), undefined=StrictUndefined,
+                       keep_trailing_newline=True, autoescape=False)
+
+
+def context(qp: CondensedQP, name: str, spec: str, s: Settings) -> dict:
+    if s.method not in TEMPLATE:
+        raise ValueError(f"unknown method {s.method!r}")
+    ctx = _common(qp, name, spec, s.precision)
+    tol = s.tol if s.tol is not None else (1e-6 if s.precision == "double" else 1e-5)
+    ctx.update(_fgm_context(qp, s, ctx, tol) if s.method == "fgm" else _das_context(qp, s, ctx, tol))
+    ctx["method_code"] = METHOD_CODE[s.method]
+    return ctx
+
+
+def render(qp: CondensedQP, name: str, spec: str, precision: str | None = None,
+           settings: Settings | None = None) -> dict[str, str]:
+    """The solver's files by name: <name>.h and <name>.c."""
+    s = settings or Settings()
+    if precision is not None:
+        s = replace(s, precision=precision)
+    ctx = context(qp, name, spec, s)
+    env = environment()
     return {f"{name}.h": env.get_template("hilo_mpc.h.j2").render(**ctx),
-            f"{name}.c": env.get_template("hilo_mpc_fgm.c.j2").render(**ctx)}
+            f"{name}.c": env.get_template(TEMPLATE[s.method]).render(**ctx)}
 
 
 def write(files: dict[str, str], out: Path) -> list[Path]:
@@ -87,6 +172,7 @@ def write(files: dict[str, str], out: Path) -> list[Path]:
     written = []
     for fname, text in files.items():
         path = out / fname
+        path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(path.suffix + ".tmp")
         tmp.write_text(text, encoding="utf-8")
         tmp.replace(path)

@@ -19,6 +19,10 @@ def make_controller(problem: Problem):
         from hilo_cli.nmpc import NMPC
 
         return NMPC(problem.controller_model, problem.objective, c, plant_nx=m.nx, plant_nu=m.nu)
+    if c.type == "lmpc" and c.solver.name == "generated":
+        from hilo_cli.binding import GeneratedMPC
+
+        return GeneratedMPC(problem)
     if c.type == "lmpc":
         from hilo_cli.lmpc import LinearMPC
 

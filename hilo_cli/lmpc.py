@@ -77,8 +77,10 @@ class LinearMPC:
         self.beq = np.concatenate([np.zeros(nx)] + [c] * N)
         Hs = ca.DM(H)
         As = ca.DM(rows)
-        self.solver = ca.conic("lmpc", ctrl.solver.name, {"h": Hs.sparsity(), "a": As.sparsity()},
-                               _qp_options(ctrl.solver.name, dict(ctrl.solver.options)))
+        # 'generated' (the C solver, see binding.py) builds on these matrices; its sparse twin uses daqp
+        name = "daqp" if ctrl.solver.name == "generated" else ctrl.solver.name
+        self.solver = ca.conic("lmpc", name, {"h": Hs.sparsity(), "a": As.sparsity()},
+                               _qp_options(name, dict(ctrl.solver.options)))
         self._H, self._A = Hs, As
         self._g = np.zeros(nw)
         self.last = None

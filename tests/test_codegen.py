@@ -1,5 +1,5 @@
-"""The generated C solver (augmented Lagrangian + fast gradient): strict C99, no heap, clean under ASan and
-UBSan, deterministic, exact constants, and the fast gradient method's a-priori bound holds."""
+"""The generated C solver, method fgm (augmented Lagrangian + fast gradient): strict C99, no heap, clean under
+ASan and UBSan, deterministic, exact constants, and the fast gradient method's a-priori bound holds."""
 
 import ctypes
 import re
@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from hilo_cli.codegen import FgmSettings, render, write
+from hilo_cli.codegen import Settings, render, write
 from hilo_cli.condensing import condense, condense_controller
 from hilo_cli.problem import load_problem
 from helpers import PROBLEMS
@@ -22,8 +22,12 @@ def lateral_qp():
     return condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
 
 
+def fgm(outer=2, inner=10, **kw):
+    return Settings(method="fgm", outer=outer, inner=inner, **kw)
+
+
 def build(qp, tmp_path, precision="double", settings=None, name="lateral"):
-    files = write(render(qp, name, "problems/lateral_car_hil.yaml", precision, settings), tmp_path)
+    files = write(render(qp, name, "problems/lateral_car_hil.yaml", precision, settings or fgm()), tmp_path)
     lib = tmp_path / f"lib{name}_{precision}.so"
     subprocess.run(STRICT + ["-O2", "-fPIC", "-shared", str(tmp_path / f"{name}.c"), "-o", str(lib)], check=True)
     so = ctypes.CDLL(str(lib))
@@ -47,7 +51,7 @@ def test_strict_c99_and_no_heap(tmp_path, precision):
 
 
 def test_clean_under_asan_and_ubsan(tmp_path):
-    write(render(lateral_qp(), "lateral", "spec", "double", FgmSettings(3, 20)), tmp_path)
+    write(render(lateral_qp(), "lateral", "spec", "double", fgm(3, 20)), tmp_path)
     (tmp_path / "main.c").write_text("""#include "lateral.h"
 #include <stdio.h>
 int main(void) {
@@ -55,7 +59,8 @@ int main(void) {
     int k, it = 0;
     lateral_init();
     for (k = 0; k < 50; ++k) {
-        it += lateral_solve(x, u);
+        (void)lateral_solve(x, u);
+        it += lateral_iterations();
         x[0] += 0.01 * x[1]; x[1] += 0.015 * x[2]; x[2] += 0.5 * u[0] - 0.1 * x[2];
     }
     printf("%d %.6f\\n", it, u[0]);
@@ -72,8 +77,8 @@ int main(void) {
 
 def test_output_is_deterministic_and_constants_round_trip():
     qp = lateral_qp()
-    a = render(qp, "lateral", "spec", "double")
-    assert a == render(qp, "lateral", "spec", "double")
+    a = render(qp, "lateral", "spec", "double", fgm())
+    assert a == render(qp, "lateral", "spec", "double", fgm())
     body = re.search(r"static const real H\[NV \* NV\] = \{ (.*?) \};", a["lateral.c"]).group(1)
     np.testing.assert_array_equal(np.array([float(v) for v in body.split(", ")]), qp.H.ravel())
 
@@ -102,7 +107,7 @@ def test_fast_gradient_meets_its_a_priori_bound(tmp_path, inner):
     eig = sl.eigvalsh(qp.H)
     m, L = eig[0], eig[-1]
     so_name = f"box{inner}"
-    files, so, solve = build(qp, tmp_path, "double", FgmSettings(1, inner), name=so_name)
+    files, so, solve = build(qp, tmp_path, "double", fgm(1, inner), name=so_name)
     f = lambda U, x0: 0.5 * U @ qp.H @ U + U @ qp.gradient(x0)  # noqa: E731
     rng = np.random.default_rng(5)
     for _ in range(20):
@@ -120,7 +125,7 @@ def test_more_iterations_approach_the_exact_solution(tmp_path):
     qp = lateral_qp()
     errors = []
     for outer, inner in ((2, 10), (10, 50), (50, 200)):
-        _, so, solve = build(qp, tmp_path / f"{outer}", "double", FgmSettings(outer, inner))
+        _, so, solve = build(qp, tmp_path / f"{outer}", "double", fgm(outer, inner))
         worst = 0.0
         for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3], [0.1, -0.06, -0.4]):
             so.lateral_init()
@@ -145,7 +150,7 @@ def test_cli_codegen(tmp_path):
     from hilo_cli.cli import app
 
     r = CliRunner().invoke(app, ["codegen", str(PROBLEMS / "lateral_car_hil.yaml"), "--out", str(tmp_path),
-                                 "--precision", "single", "--outer", "3", "--inner", "15"])
+                                 "--method", "fgm", "--precision", "single", "--outer", "3", "--inner", "15"])
     assert r.exit_code == 0, r.output
     c = (tmp_path / "lateral_car_hil.c").read_text()
     assert "#define OUTER 3" in c and "#define INNER 15" in c and "typedef float" in (tmp_path / "lateral_car_hil.h").read_text()

@@ -188,8 +188,10 @@ TerminalWeight = Annotated[Any, BeforeValidator(_weight_or_dare), WithJsonSchema
 class QPSolver(Strict):
     """The QP solver of linear MPC."""
 
-    name: Literal["qpoases", "osqp", "daqp", "hpipm", "qrqp"] = Field(
-        "daqp", description="CasADi conic solver. Default: daqp (a dual active-set method, exact).")
+    name: Literal["qpoases", "osqp", "daqp", "hpipm", "qrqp", "generated"] = Field(
+        "daqp", description="CasADi conic solver, or generated: the C solver of the spec's codegen section, "
+                            "compiled with the system compiler and called through ctypes. Default: daqp (a dual "
+                            "active-set method, exact).")
     options: dict[str, float | int | str | bool] = Field(default_factory=dict, description="Options passed to "
                                                          "the solver as they are. Default: none.")
 

@@ -11,6 +11,7 @@ from hilo_cli.errors import Location, SpecError, SpecErrors, dotted, suggest
 from hilo_cli.loader import SourceMap
 from hilo_cli.spec.control import CONTROLLER_TYPES, Controller
 from hilo_cli.spec.base import Strict
+from hilo_cli.spec.codegen import Codegen
 from hilo_cli.spec.model import Model
 
 
@@ -44,6 +45,8 @@ class Spec(Strict):
                                                             "lqr or pid. Default: none (open-loop simulation "
                                                             "with zero inputs).")
     simulation: Simulation = Field(default_factory=Simulation, description="Closed-loop settings.")
+    codegen: Codegen = Field(default_factory=Codegen, description="The embedded C solver of an lmpc "
+                             "controller (hilo codegen, hilo hil, and the lmpc solver 'generated').")
 
 
 _TYPE_WORDS = {

@@ -1,0 +1,180 @@
+"""The generated dual active-set solver (method b) against an exact QP solution computed independently
+(qpOASES through CasADi) over random feasible states: the accuracy targets of the embedded issue, the status
+codes, the iteration bound, warm starts, and the ctypes binding in a `hilo run` closed loop."""
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from hilo_cli.binding import load_generated
+from hilo_cli.codegen import Settings, das_data, render
+from hilo_cli.condensing import condense_controller
+from hilo_cli.problem import load_problem
+from helpers import PROBLEMS, problem_from_text
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+
+
+@pytest.fixture(scope="module")
+def qp():
+    return condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+def exact(qp, x0):
+    import casadi as ca
+
+    s = ca.conic("exact", "qpoases", {"h": ca.DM(qp.H).sparsity(), "a": ca.DM(qp.E).sparsity()},
+                 {"printLevel": "none", "error_on_fail": False})
+    lb, ub = qp.bounds(x0)
+    sol = s(h=qp.H, g=qp.gradient(x0), a=qp.E, lbx=qp.u_lb, ubx=qp.u_ub, lba=lb, uba=ub)
+    return np.array(sol["x"]).ravel(), bool(s.stats()["success"])
+
+
+def violation(qp, U, x0):
+    lb, ub = qp.bounds(x0)
+    EU = qp.E @ U
+    return max(0.0, np.max(EU - ub), np.max(lb - EU), np.max(U - qp.u_ub), np.max(qp.u_lb - U))
+
+
+def feasible_states(qp, n, seed=3):
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        x0 = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.1, 0.1), rng.uniform(-1.5, 1.5)])
+        Us, ok = exact(qp, x0)
+        if ok:
+            out.append((x0, Us))
+    return out
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_meets_the_accuracy_targets_on_random_feasible_states(qp, precision):
+    solver = load_generated(qp, "das", Settings(precision=precision))
+    worst_v = worst_gap = 0.0
+    for x0, Us in feasible_states(qp, 150):
+        solver.init()  # a cold start each time: the hardest case
+        U, status, iters = solver.solve(x0)
+        assert status == 0 and 1 <= iters <= 80
+        worst_v = max(worst_v, violation(qp, U, x0))
+        J, Js = qp.cost(U, x0), qp.cost(Us, x0)
+        worst_gap = max(worst_gap, abs(J - Js) / abs(Js))
+    assert worst_v <= 1e-4 and worst_gap <= 1e-4
+    if precision == "double":  # the primal tolerance, 1e-6 in double, is what bounds the violation
+        assert worst_v <= 1e-6 and worst_gap <= 1e-6
+
+
+def test_least_distance_form_is_the_same_qp(qp):
+    """With v = S U + S^-T F x: M v - K x = (U, E U - L x), whose bounds are LO0 = (u_lb, lb0), HI0 likewise:
+    exactly the condensed QP's constraints lb0 + L x <= E U <= ub0 + L x."""
+    d = das_data(qp)
+    x0 = np.array([0.2, -0.03, 0.4])
+    U = np.random.default_rng(0).normal(size=qp.H.shape[0]) * 0.05
+    import scipy.linalg as sl
+
+    J = np.eye(len(U))[::-1]
+    S = J @ sl.cholesky(J @ qp.H @ J) @ J
+    assert np.allclose(np.triu(S, 1), 0) and np.allclose(S.T @ S, qp.H)
+    v = S @ U + np.linalg.solve(S.T, qp.gradient(x0))
+    np.testing.assert_allclose(d["M"] @ v - d["K"] @ x0, np.concatenate([U, qp.E @ U - qp.L @ x0]), atol=1e-10)
+    np.testing.assert_array_equal(d["LO0"], np.concatenate([qp.u_lb, qp.lb0]))
+    np.testing.assert_array_equal(d["HI0"], np.concatenate([qp.u_ub, qp.ub0]))
+    assert np.count_nonzero(d["M"]) == 2 * 210  # both blocks lower triangular: the causal structure kept
+
+
+def test_warm_start_gives_the_same_solution_in_fewer_iterations(qp):
+    warm = load_generated(qp, "warm", Settings(precision="double"))
+    cold = load_generated(qp, "cold", Settings(precision="double", warm_start=False))
+    warm.init()
+    cold.init()
+    x = np.array([0.3, 0.0, 0.0])
+    A = qp.Phi[3:6]  # x_1 = A x_0 + B u_0
+    B = qp.Gamma[3:6, :1]
+    it_w, it_c = [], []
+    for _ in range(60):
+        Uw, sw, iw = warm.solve(x)
+        Uc, sc, ic = cold.solve(x)
+        assert sw == sc == 0
+        np.testing.assert_allclose(Uw, Uc, atol=1e-9)
+        it_w.append(iw)
+        it_c.append(ic)
+        x = A @ x + B @ Uw[:1]
+    assert np.median(it_w) <= 2 < np.median(it_c)
+
+
+def test_iteration_bound_and_infeasible_status(qp):
+    short = load_generated(qp, "short", Settings(precision="double", max_iter=3))
+    short.init()
+    U, status, iters = short.solve(np.array([0.3, 0.0, 0.0]))
+    assert status == 1 and iters == 3 and np.all(np.abs(U) <= 0.1)
+    full = load_generated(qp, "full", Settings(precision="double"))
+    full.init()
+    # heading 0.09 turning at 2 rad/s: psi leaves the bound before any steering can stop it
+    U, status, iters = full.solve(np.array([0.0, 0.09, 2.0]))
+    assert exact(qp, np.array([0.0, 0.09, 2.0]))[1] is False
+    assert status == 2 and np.all(np.abs(U) <= 0.1)
+
+
+def test_equations_and_matrices_give_the_same_c_data():
+    a = render(condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml")), "car", "spec")
+    b = render(condense_controller(load_problem(PROBLEMS / "lateral_car_hil_matrices.yaml")), "car", "spec")
+    assert a == b
+
+
+def test_strict_build_and_sanitizers(qp, tmp_path):
+    from hilo_cli.codegen import write
+
+    write(render(qp, "lat", "spec", "double"), tmp_path)
+    A, B = qp.Phi[3:6].tolist(), qp.Gamma[3:6, 0].tolist()  # x_1 = A x_0 + B u_0: the sampled model itself
+    step = "\n".join(f"        y[{i}] = {A[i][0]!r} * x[0] + {A[i][1]!r} * x[1] + {A[i][2]!r} * x[2] + {B[i]!r} * u[0];"
+                     for i in range(3))
+    (tmp_path / "main.c").write_text("""#include "lat.h"
+#include <stdio.h>
+int main(void) {
+    double x[3] = {0.3, 0.0, 0.0}, y[3], u[20];
+    int k, bad = 0;
+    lat_init();
+    for (k = 0; k < 100; ++k) {
+        bad += lat_solve(x, u) != LAT_SOLVED;
+""" + step + """
+        x[0] = y[0]; x[1] = y[1]; x[2] = y[2];
+    }
+    x[0] = 0.0; x[1] = 0.09; x[2] = 2.0;  /* infeasible */
+    bad += 10 * (lat_solve(x, u) != LAT_INFEASIBLE);
+    printf("%d\\n", bad);
+    return 0;
+}
+""")
+    exe = tmp_path / "san"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-g", "-O1",
+                    "-fsanitize=address,undefined", "-fno-sanitize-recover=all", str(tmp_path / "main.c"),
+                    str(tmp_path / "lat.c"), "-o", str(exe)], check=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "0"
+
+
+def test_generated_solver_in_hilo_run_matches_the_exact_closed_loop():
+    from hilo_cli.closed_loop import closed_loop_cost, run_closed_loop
+
+    p = load_problem(PROBLEMS / "lateral_car_hil.yaml", ["controller.solver.name=generated"])
+    gen = run_closed_loop(p)
+    ref = run_closed_loop(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
+    assert gen.success and gen.steps == 200
+    np.testing.assert_allclose(gen.U, ref.U, atol=2e-5)  # float32 code against the double QP
+    assert abs(closed_loop_cost(p, gen) - 44.8433) < 1e-3
+    assert np.max(np.abs(gen.X[:, 1])) <= 0.1 + 1e-5
+
+
+def test_generated_solver_is_refused_for_other_controllers():
+    from hilo_cli.errors import SpecError
+
+    text = (PROBLEMS / "bike_setpoint.yaml").read_text()
+    with pytest.raises(SpecError, match="generated"):
+        problem_from_text(text.replace("type: nmpc", "type: nmpc\n  solver: {name: generated}"))
