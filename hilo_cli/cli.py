@@ -160,36 +160,112 @@ def linearize(spec: Path = typer.Argument(..., help="The spec file."),
     typer.echo(json.dumps(out, indent=2))
 
 
+def _lmpc_problem(spec: Path, set_: list[str], command: str):
+    from hilo_cli.problem import load_problem
+
+    problem = load_problem(spec, set_)
+    if problem.spec.controller is None or problem.spec.controller.type != "lmpc":
+        raise SpecError(f"{command} needs an lmpc controller", problem.smap.locate(("controller",)),
+                        "controller", hint="write controller: {type: lmpc, ...}")
+    return problem
+
+
 @app.command()
 def codegen(spec: Path = typer.Argument(..., help="The spec file (an lmpc controller)."),
             out: Path = typer.Option(..., "--out", help="Folder for the generated sources."),
-            precision: str = typer.Option("double", "--precision", help="double or single."),
-            outer: int = typer.Option(2, "--outer", min=1, help="Augmented-Lagrangian iterations."),
-            inner: int = typer.Option(10, "--inner", min=1, help="Fast-gradient iterations per outer one."),
+            method: Optional[str] = typer.Option(None, "--method", help="dual_active_set or fgm (default: the "
+                                                 "spec's codegen.method)."),
+            precision: Optional[str] = typer.Option(None, "--precision", help="single or double (default: the "
+                                                    "spec's codegen.precision)."),
+            outer: Optional[int] = typer.Option(None, "--outer", min=1, help="fgm: augmented-Lagrangian iterations."),
+            inner: Optional[int] = typer.Option(None, "--inner", min=1, help="fgm: fast-gradient iterations per "
+                                                "outer one."),
             set_: Optional[List[str]] = SetOption) -> None:
-    """Generate a C99 solver (no heap, fixed iterations) for a spec's linear MPC.
+    """Generate a C99 solver (no heap, fixed iteration bound) for a spec's linear MPC.
 
-    Writes <name>.h and <name>.c: augmented Lagrangian with Nesterov's fast gradient method."""
-    from hilo_cli.errors import Location
-    from hilo_cli.problem import load_problem
-
+    Writes <name>.h/.c (the solver), <name>_link.h/.c (the serial protocol), host_board.c, firmware/ (Cortex-M4F,
+    MPS2 AN386), arduino/<name>/, a Makefile and a CMakeLists.txt. The options override the spec's codegen."""
+    sets = list(set_ or [])
+    for key, val in (("method", method), ("precision", precision), ("outer", outer), ("inner", inner)):
+        if val is not None:
+            sets.append(f"codegen.{key}={val}")
     try:
-        problem = load_problem(spec, set_ or [])
-        if problem.spec.controller is None or problem.spec.controller.type != "lmpc":
-            raise SpecError("code generation needs an lmpc controller", problem.smap.locate(("controller",)),
-                            "controller", hint="write controller: {type: lmpc, ...}")
-        if precision not in ("double", "single"):
-            raise SpecError(f"precision is double or single, got '{precision}'", Location(f"--precision {precision}"))
+        problem = _lmpc_problem(spec, sets, "code generation")
         from hilo_cli.condensing import condense_controller
 
         qp = condense_controller(problem)
     except SpecError as e:
         _fail(e)
-    from hilo_cli.codegen import FgmSettings, render, write
+    from hilo_cli.c_project import c_name, render_project, settings_from_spec, write_project
 
-    name = "".join(c if c.isalnum() else "_" for c in problem.spec.name).lower()
-    files = write(render(qp, name, str(spec), precision, FgmSettings(outer, inner)), out)
-    typer.echo("wrote " + ", ".join(str(f) for f in files))
+    name = problem.spec.codegen.name or c_name(problem.spec.name)
+    files = write_project(render_project(qp, name, str(spec), settings_from_spec(problem.spec.codegen)), out)
+    typer.echo(f"wrote {len(files)} files to {out}: {name}.h, {name}.c ({problem.spec.codegen.method}, "
+               f"{problem.spec.codegen.precision}); make -C {out} builds the host library, make firmware the M4F one")
+
+
+@app.command()
+def hil(spec: Path = typer.Argument(..., help="The spec file (an lmpc controller)."),
+        port: Optional[str] = typer.Option(None, "--port", help="pyserial URL of the board: a device "
+                                           "(/dev/ttyACM0), a pty, socket://127.0.0.1:N, loop://."),
+        emulate: Optional[str] = typer.Option(None, "--emulate", help="No hardware: 'qemu' (the firmware on an "
+                                              "emulated Cortex-M4F, MPS2 AN386) or 'host' (the host build on a pty)."),
+        out: Optional[Path] = typer.Option(None, "--out", help="Results folder. Default: results/<name>_hil/."),
+        build: Optional[Path] = typer.Option(None, "--build", help="With --emulate: where to generate and build "
+                                             "the firmware (kept). Default: a temporary folder."),
+        timeout: float = typer.Option(1.0, "--timeout", min=0.001, help="Seconds to wait for each answer."),
+        retries: int = typer.Option(5, "--retries", min=0, help="Re-requests of a step before giving up."),
+        plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png."),
+        set_: Optional[List[str]] = SetOption) -> None:
+    """Hardware in the loop: simulate the plant here, solve the MPC on a board over a serial line.
+
+    Writes the files of hilo run plus hil.json (link statistics, round trips, board ticks and instructions, and
+    the comparison with the exact MPC and with the host build of the same code) and plots/hil_vs_exact.png."""
+    import tempfile
+
+    if (port is None) == (emulate is None):
+        _fail(SpecError("give either --port URL or --emulate qemu|host", None))
+    if emulate not in (None, "qemu", "host"):
+        _fail(SpecError(f"--emulate is qemu or host, got '{emulate}'", None))
+    try:
+        problem = _lmpc_problem(spec, set_ or [], "hilo hil")
+    except SpecError as e:
+        _fail(e)
+    from hilo_cli.emulator import INSTRUCTIONS_PER_TICK, BoardError, HostBoard, QemuBoard, generate, open_port
+    from hilo_cli.hil import run_hil
+    from hilo_cli.serial_link import Link, LinkError
+
+    out_dir = out if out is not None else Path("results") / f"{problem.spec.name}_hil"
+    try:
+        with tempfile.TemporaryDirectory(prefix="hilo-board-") as tmp:
+            if emulate is None:
+                ser = open_port(port)
+                report = run_hil(problem, Link(ser, timeout, retries), out_dir, plots=plots, board=port)
+                ser.close()
+            else:
+                folder = build if build is not None else Path(tmp)
+                name = generate(problem, folder)
+                board_cls = QemuBoard if emulate == "qemu" else HostBoard
+                with board_cls(folder, name) as board:
+                    ser = open_port(board.url)
+                    ipt = INSTRUCTIONS_PER_TICK if emulate == "qemu" else None
+                    report = run_hil(problem, Link(ser, timeout, retries), out_dir, ipt, plots=plots,
+                                     board=f"emulated ({emulate})")
+                    ser.close()
+    except (LinkError, BoardError) as e:
+        typer.echo(f"error: {e}", err=True)
+        raise typer.Exit(EXIT_RUN_FAILED)
+    r, res = report["report"], report["result"]
+    ins = r["board_instructions"]
+    typer.echo(f"{problem.spec.name} on {r['board']}: {res.steps} steps, closed-loop cost "
+               f"{r['vs_exact_mpc']['closed_loop_cost']:.6g} (exact {r['vs_exact_mpc']['exact_closed_loop_cost']:.6g}), "
+               f"max |u - u_exact| {r['vs_exact_mpc']['max_abs_u_difference']:.2g}, round trip median "
+               f"{r['round_trip_ms']['median']:.2f} ms" + (f", {ins['median']:.0f} instructions per solve (median)"
+                                                          if ins else "")
+               + f", bad frames {r['link']['bad_frames']} -> {out_dir}")
+    if not res.success:
+        typer.echo(f"failed: {res.message or 'a board solve did not converge'}", err=True)
+        raise typer.Exit(EXIT_RUN_FAILED)
 
 
 @app.command()

@@ -88,9 +88,10 @@ def summary(problem: Problem, res: LoopResult) -> dict:
     }
 
 
-def write_results(problem: Problem, res: LoopResult, out_dir: Path, plots: bool = True) -> dict:
+def write_results(problem: Problem, res: LoopResult, out_dir: Path, plots: bool = True, more=None) -> dict:
     """Write everything into a temporary sibling folder, then swap it into place: a reader never sees a
-    half-written result, and earlier results stay until the new ones are complete."""
+    half-written result, and earlier results stay until the new ones are complete. ``more(folder, summary)``
+    may write further files (hilo hil's comparison) into the folder before the swap."""
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
@@ -101,6 +102,8 @@ def write_results(problem: Problem, res: LoopResult, out_dir: Path, plots: bool 
             from hilo_cli.plots import write_plots
 
             summ["plots"] = write_plots(problem, res, tmp / "plots")
+        if more is not None:
+            more(tmp, summ)
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
         old = None
         if out_dir.exists():

@@ -1,0 +1,55 @@
+"""Writer: the folder `hilo codegen` emits. The solver (<name>.h/.c), the serial protocol
+(<name>_link.h/.c), a host board on standard input/output, a bare-metal Cortex-M4F firmware for the MPS2
+AN386 board (startup code, linker script, main), an Arduino sketch with copies of the same sources, a
+Makefile and a CMakeLists.txt. Everything is rendered from templates/ with StrictUndefined and is
+deterministic."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hilo_cli.codegen import Settings, context, environment, write
+from hilo_cli.condensing import CondensedQP
+
+
+def c_name(spec_name: str) -> str:
+    name = "".join(c if c.isalnum() else "_" for c in spec_name).lower()
+    return name if not name[:1].isdigit() else "m_" + name
+
+
+def settings_from_spec(cg) -> Settings:
+    return Settings(method=cg.method, precision=cg.precision, max_iter=cg.max_iter, tol=cg.tol, outer=cg.outer,
+                    inner=cg.inner, mu=cg.penalty, warm_start=cg.warm_start)
+
+
+def ram_estimate(ctx: dict) -> int:
+    """Static and stack bytes of the solver, roughly: the factor and a few vectors for the active-set method,
+    a few vectors for fgm."""
+    size = 4 if ctx["real"] == "float" else 8
+    nv, nr = ctx["nv"], ctx["nv"] + ctx["m"]
+    return size * (nv * nv + 8 * nv + 2 * nr) + nr if "nr" in ctx else size * (6 * nv + 6 * ctx["m"])
+
+
+def render_project(qp: CondensedQP, name: str, spec: str, settings: Settings) -> dict[str, str]:
+    ctx = context(qp, name, spec, settings)
+    ctx["ram_estimate"] = ram_estimate(ctx)
+    env = environment()
+    solver = {f"{name}.h": env.get_template("hilo_mpc.h.j2").render(**ctx),
+              f"{name}.c": env.get_template(
+                  "hilo_mpc_das.c.j2" if settings.method == "dual_active_set" else "hilo_mpc_fgm.c.j2").render(**ctx),
+              f"{name}_link.h": env.get_template("hilo_link.h.j2").render(**ctx),
+              f"{name}_link.c": env.get_template("hilo_link.c.j2").render(**ctx)}
+    files = dict(solver)
+    files["host_board.c"] = env.get_template("host_board.c.j2").render(**ctx)
+    files["Makefile"] = env.get_template("Makefile.j2").render(**ctx)
+    files["CMakeLists.txt"] = env.get_template("CMakeLists.txt.j2").render(**ctx)
+    for f in ("startup.c", "main.c", "mps2_an386.ld"):
+        files[f"firmware/{f}"] = env.get_template(f"firmware/{f}.j2").render(**ctx)
+    files[f"arduino/{name}/{name}.ino"] = env.get_template("arduino/sketch.ino.j2").render(**ctx)
+    for f, text in solver.items():
+        files[f"arduino/{name}/{f}"] = text
+    return files
+
+
+def write_project(files: dict[str, str], out: Path) -> list[Path]:
+    return write(files, out)
