@@ -106,18 +106,30 @@ class HostBoard:
         tty.setraw(master)
         tty.setraw(slave)
         self.url = os.ttyname(slave)
-        self._slave = slave
-        self.proc = subprocess.Popen([str(self.exe)], stdin=master, stdout=master)
-        os.close(master)
+        self._master, self._slave = master, slave
+        self._spawn()
         return self
 
-    def __exit__(self, *exc):
+    def _spawn(self):
+        self.proc = subprocess.Popen([str(self.exe)], stdin=self._master, stdout=self._master)
+
+    def restart(self):
+        """Kills the board program and starts it again on the same pty (a board reset mid-run)."""
+        self._stop()
+        self._spawn()
+        return self
+
+    def _stop(self):
         if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
+            self.proc.kill()
             self.proc.wait(5)
-        if getattr(self, "_slave", None) is not None:
-            os.close(self._slave)
-            self._slave = None
+
+    def __exit__(self, *exc):
+        self._stop()
+        for fd in ("_master", "_slave"):
+            if getattr(self, fd, None) is not None:
+                os.close(getattr(self, fd))
+                setattr(self, fd, None)
         return False
 
 

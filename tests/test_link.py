@@ -1,0 +1,239 @@
+"""The serial protocol: CRC-16/CCITT-FALSE in Python and in the generated C, the frame decoders on both
+sides, and the HIL loop over a pty to the host build of the board (the firmware's protocol and solver code)
+with corrupted, dropped and delayed bytes and a board restart: every bad frame is detected, and every input
+applied is the one the board's solver computed for that step."""
+
+import ctypes
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from hilo_cli.serial_link import BOOT, HELLO, INFO, INPUT, NACK, STATE, Decoder, Link, LinkError, crc16, encode
+from helpers import PROBLEMS
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
+                                reason="needs gcc and make")
+SPEC = PROBLEMS / "lateral_car_hil.yaml"
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    from hilo_cli.emulator import generate
+    from hilo_cli.problem import load_problem
+
+    folder = tmp_path_factory.mktemp("board")
+    problem = load_problem(SPEC)
+    return problem, folder, generate(problem, folder)
+
+
+def test_crc_check_value_and_frames():
+    assert crc16(b"123456789") == 0x29B1  # the catalogued check value of CRC-16/CCITT-FALSE
+    f = encode(STATE, [7.0, 0.25, -1.5])
+    assert f[0] == 0xA5 and f[1] == STATE and f[2] == 12 and len(f) == 17
+    assert crc16(f[1:-2]) == f[-2] | (f[-1] << 8)
+
+
+def test_python_decoder_resynchronizes_after_noise_and_bad_frames():
+    good = encode(INPUT, [1.0, 0.0, 3.0, 40.0, -0.1])
+    bad = bytearray(encode(INPUT, [2.0, 0.0, 3.0, 40.0, 0.05]))
+    bad[7] ^= 0x10
+    stream = b"\x00\xa5\x13" + bytes(bad) + good + bytes([0xA5, 0x82, 7]) + encode(NACK)
+    d = Decoder()
+    frames = []
+    for i in range(0, len(stream), 3):  # in pieces, as a serial port delivers them
+        frames += d.feed(stream[i:i + 3])
+    assert [f.type for f in frames] == [INPUT, NACK]
+    assert frames[0].values[0] == 1.0 and abs(frames[0].values[4] + 0.1) < 1e-7
+    assert d.bad >= 2  # the corrupted frame and the impossible length 7
+
+
+class Stub:
+    """The generated link + solver in a shared library, with the board's write captured."""
+
+    def __init__(self, folder, name):
+        (folder / "stub.c").write_text(f"""#include "{name}_link.h"
+static unsigned char out_[8192];
+static int n_out_;
+void {name}_board_write(const unsigned char *b, int n) {{ int i; for (i = 0; i < n; ++i) out_[n_out_++] = b[i]; }}
+unsigned long {name}_board_ticks(void) {{ return 0ul; }}
+int stub_take(unsigned char *dst) {{ int i, n = n_out_; for (i = 0; i < n; ++i) dst[i] = out_[i]; n_out_ = 0; return n; }}
+""")
+        lib = folder / "libstub.so"
+        subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-g", "-fPIC", "-shared",
+                        "-fsanitize=undefined", "-fno-sanitize-recover=all", str(folder / "stub.c"),
+                        str(folder / f"{name}_link.c"), str(folder / f"{name}.c"), "-o", str(lib)], check=True)
+        self.so = ctypes.CDLL(str(lib))
+        self.name = name
+        self.so[f"{name}_link_init"](ctypes.c_ulong(1000), ctypes.c_ulong(0xFFFFFFFF))
+
+    def feed(self, data: bytes) -> tuple[list[int], list]:
+        rets = [self.so[f"{self.name}_link_feed"](ctypes.c_ubyte(b)) for b in data]
+        buf = (ctypes.c_ubyte * 8192)()
+        n = self.so.stub_take(buf)
+        return rets, Decoder().feed(bytes(buf[:n]))
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_c_decoder_answers_good_frames_and_nacks_bad_ones(project):
+    from hilo_cli.binding import load_generated
+    from hilo_cli.c_project import settings_from_spec
+    from hilo_cli.condensing import condense_controller
+
+    problem, folder, name = project
+    stub = Stub(folder, name)
+    _, boot = stub.feed(b"")
+    assert [f.type for f in boot] == [BOOT]
+    _, frames = stub.feed(b"\x11\x22" + encode(HELLO))  # noise first
+    assert frames[0].type == INFO and frames[0].values[:3] == (3.0, 1.0, 20.0)
+    x = [0.3, 0.0, 0.0]
+    frame = bytearray(encode(STATE, [1.0, *x]))
+    frame[5] ^= 0x01
+    rets, frames = stub.feed(bytes(frame))
+    assert rets[-1] == -1 and [f.type for f in frames] == [NACK]
+    rets, frames = stub.feed(bytes([0xA5, STATE, 200]))  # longer than any request: refused at once
+    assert rets[-1] == -1 and [f.type for f in frames] == [NACK]
+    rets, frames = stub.feed(encode(STATE, [1.0, *x]))
+    assert rets[-1] == 1 and frames[0].type == INPUT and frames[0].values[0] == 1.0
+    solver = load_generated(condense_controller(problem), name, settings_from_spec(problem.spec.codegen))
+    solver.init()
+    U, status, iters = solver.solve(np.float32(x))
+    assert frames[0].values[1:3] == (float(status), float(iters)) and frames[0].values[4] == np.float32(U[0])
+    again = stub.feed(encode(STATE, [1.0, *x]))[1]
+    assert again[0].values == frames[0].values  # a repeated request is answered from the last solution
+
+
+class FaultyPort:
+    """A pyserial port with a bad line: each byte, either way, may be dropped, corrupted or delayed."""
+
+    def __init__(self, port, seed=1, p_drop=0.002, p_flip=0.002, p_delay=0.002, delay=0.15):
+        self.port, self.rng = port, np.random.default_rng(seed)
+        self.p = (p_drop, p_flip, p_delay)
+        self.delay = delay
+        self.injected = {"dropped": 0, "flipped": 0, "delayed": 0}
+
+    def _mangle(self, data: bytes) -> bytes:
+        import time
+
+        out = bytearray()
+        for b in data:
+            r = self.rng.random()
+            if r < self.p[0]:
+                self.injected["dropped"] += 1
+                continue
+            if r < self.p[0] + self.p[1]:
+                self.injected["flipped"] += 1
+                b ^= 1 << int(self.rng.integers(8))
+            elif r < sum(self.p):
+                self.injected["delayed"] += 1
+                time.sleep(self.delay)
+            out.append(b)
+        return bytes(out)
+
+    def write(self, data: bytes) -> int:
+        self.port.write(self._mangle(data))
+        return len(data)
+
+    def read(self, n: int) -> bytes:
+        return self._mangle(self.port.read(n))
+
+    @property
+    def in_waiting(self) -> int:
+        return self.port.in_waiting
+
+
+def board_loop(problem, port, steps, restart_at=None, board=None):
+    from hilo_cli.closed_loop import run_closed_loop
+    from hilo_cli.hil import BoardController
+
+    link = Link(port, timeout=0.1, retries=20)
+    ctrl = BoardController(problem, link)
+    if restart_at is not None:
+        solve = ctrl.solve
+
+        def solve_and_reset(x, t=0.0, z=None):
+            if ctrl.seq == restart_at:
+                board.restart()
+            return solve(x, t, z)
+
+        ctrl.solve = solve_and_reset
+    problem.spec.simulation.steps = steps
+    return run_closed_loop(problem, controller=ctrl), link, ctrl
+
+
+def test_bad_line_every_bad_frame_detected_and_no_wrong_input_applied(project):
+    from hilo_cli.emulator import HostBoard, open_port
+    from hilo_cli.hil import host_build_difference
+
+    problem, folder, name = project
+    with HostBoard(folder, name) as board:
+        port = open_port(board.url)
+        clean, _, _ = board_loop(problem, port, 100)
+        port.close()
+    with HostBoard(folder, name) as board:
+        faulty = FaultyPort(open_port(board.url), p_drop=0.004, p_flip=0.004, p_delay=0.003)
+        res, link, ctrl = board_loop(problem, faulty, 100)
+        faulty.port.close()
+    stats = link.stats.as_dict(link.decoder)
+    assert sum(faulty.injected.values()) > 10 and faulty.injected["flipped"] > 0 and faulty.injected["dropped"] > 0
+    assert stats["bad_frames"] + stats["nacks"] > 0 and stats["resends"] > 0
+    assert res.success and res.steps == 100
+    # the same inputs as over a clean line: nothing wrong was ever applied
+    np.testing.assert_array_equal(res.U, clean.U)
+    assert host_build_difference(problem, ctrl.sent, res.U) <= 1e-6
+
+
+def test_board_restart_mid_run_is_resynchronized(project):
+    from hilo_cli.emulator import HostBoard, open_port
+
+    problem, folder, name = project
+    with HostBoard(folder, name) as board:
+        port = open_port(board.url)
+        res, link, _ = board_loop(problem, port, 60, restart_at=30, board=board)
+        port.close()
+    from hilo_cli.closed_loop import run_closed_loop
+    from hilo_cli.problem import load_problem
+
+    ref = run_closed_loop(load_problem(SPEC, ["simulation.steps=60"]))
+    assert res.success and res.steps == 60
+    assert link.stats.restarts == 1  # the BOOT frame of the restarted board was seen, and the step re-sent
+    np.testing.assert_allclose(res.U, ref.U, atol=2e-5)
+
+
+def test_no_board_is_a_clear_timeout(tmp_path):
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli import app
+    from hilo_cli.emulator import open_port
+
+    with pytest.raises(LinkError, match="no board answered HELLO"):
+        Link(open_port("loop://"), timeout=0.05, retries=1).hello()  # our own frames come back: no answer
+    r = CliRunner().invoke(app, ["hil", str(SPEC), "--port", "loop://", "--timeout", "0.05", "--retries", "1",
+                                 "--out", str(tmp_path / "r")])
+    assert r.exit_code == 1 and "no board answered HELLO" in r.output and "Traceback" not in r.output
+    r = CliRunner().invoke(app, ["hil", str(SPEC), "--port", "/dev/does-not-exist", "--out", str(tmp_path / "r")])
+    assert r.exit_code == 1 and "cannot open the serial port" in r.output
+    assert not (tmp_path / "r").exists()  # nothing written
+
+
+def test_cli_hil_on_the_host_board(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli import app
+
+    r = CliRunner().invoke(app, ["hil", str(SPEC), "--emulate", "host", "--out", str(tmp_path / "r"),
+                                 "--set", "simulation.steps=80"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads((tmp_path / "r" / "hil.json").read_text())
+    assert rep["vs_host_build"]["max_abs_u_difference"] <= 1e-6
+    assert rep["vs_exact_mpc"]["max_abs_u_difference"] <= 2e-5
+    assert rep["link"]["bad_frames"] == 0 and rep["board_info"]["method"] == "dual_active_set"
+    assert (tmp_path / "r" / "plots" / "hil_vs_exact.png").exists() and (tmp_path / "r" / "trajectory.csv").exists()
