@@ -113,12 +113,15 @@ def _das_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
     M = d["M"]
     first, last, packed, off = [], [], [], []
     for row in M:
+        # the span of nonzeros, padded with zeros to a multiple of 4 (the kernels then need no tail loop)
         nz = np.flatnonzero(row)
         a, b = (int(nz[0]), int(nz[-1]) + 1) if len(nz) else (0, 0)
+        pad = -(b - a) % 4
         off.append(len(packed))
         first.append(a)
-        last.append(b)
+        last.append(b + pad)
         packed.extend(row[a:b])
+        packed.extend([0.0] * pad)
     nnz = max(len(packed), 1)
     max_iter = s.max_iter if s.max_iter is not None else 4 * nv
     return {

@@ -43,14 +43,15 @@ def make(folder: Path, target: str) -> str:
 class QemuBoard:
     """The firmware on qemu-system-arm -M mps2-an386, its UART0 on a pty."""
 
-    def __init__(self, folder: Path, name: str):
+    def __init__(self, folder: Path, name: str, elf: Path | None = None):
+        """Builds folder's firmware with make (or takes a ready elf)."""
         for tool, pkg in (("arm-none-eabi-gcc", "gcc-arm-none-eabi libnewlib-arm-none-eabi"),
                           ("qemu-system-arm", "qemu-system-arm")):
             if shutil.which(tool) is None:
                 raise BoardError(f"--emulate needs {tool} (Debian: apt install {pkg})")
         self.folder, self.name = Path(folder), name
-        self.size = make(self.folder, "firmware")
-        self.elf = self.folder / "firmware" / f"{name}.elf"
+        self.size = make(self.folder, "firmware") if elf is None else ""
+        self.elf = Path(elf) if elf is not None else self.folder / "firmware" / f"{name}.elf"
         self.proc = None
         self.url = None
 
