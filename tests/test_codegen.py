@@ -157,3 +157,25 @@ def test_cli_codegen(tmp_path):
     subprocess.run(STRICT + ["-c", str(tmp_path / "lateral_car_hil.c"), "-o", str(tmp_path / "x.o")], check=True)
     r = CliRunner().invoke(app, ["codegen", str(PROBLEMS / "bike_setpoint.yaml"), "--out", str(tmp_path / "b")])
     assert r.exit_code == 2 and "code generation needs an lmpc controller" in r.output
+
+
+def test_fgm_status_reports_a_violated_row(tmp_path):
+    """fgm runs its fixed iterations and says whether they left a row violated by more than its tolerance."""
+    qp = lateral_qp()
+    _, so, solve = build(qp, tmp_path, "double", fgm(2, 10))
+    short_status, long_status = [], []
+    for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3]):
+        x0 = np.array(x0)
+        so.lateral_init()
+        x, u = (ctypes.c_double * 3)(*x0), (ctypes.c_double * 20)()
+        short_status.append(so.lateral_solve(x, u))
+        lb, ub = qp.bounds(x0)
+        EU = qp.E @ np.array(u[:])
+        assert (short_status[-1] == 1) == bool(np.max(np.maximum(EU - ub, lb - EU)) > 1e-6)
+    _, so2, _ = build(qp, tmp_path / "long", "double", fgm(60, 300, tol=1e-2))
+    for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3]):
+        so2.lateral_init()
+        x, u = (ctypes.c_double * 3)(*x0), (ctypes.c_double * 20)()
+        long_status.append(so2.lateral_solve(x, u))
+        assert so2.lateral_iterations() == 60 * 300
+    assert 1 in short_status and long_status == [0, 0]
