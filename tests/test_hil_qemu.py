@@ -57,3 +57,40 @@ def test_hil_100_steps_on_the_emulated_board(tmp_path):
     assert summ["max_constraint_violation"] <= 1e-5  # single precision, tolerance 1e-5
     X = np.genfromtxt(tmp_path / "r" / "trajectory.csv", delimiter=",", names=True)
     assert np.nanmax(np.abs(X["delta"])) <= 0.1 + 1e-7 and np.nanmax(np.abs(X["psi"])) <= 0.1 + 1e-5
+
+
+def test_hil_over_a_socket_url(tmp_path):
+    """QEMU's UART on a loopback TCP socket, the host on pyserial's socket:// URL."""
+    import socket
+    import time
+
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli import app
+    from hilo_cli.emulator import generate, make
+    from hilo_cli.problem import load_problem
+
+    name = generate(load_problem(SPEC), tmp_path / "b")
+    make(tmp_path / "b", "firmware")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    qemu = subprocess.Popen(["qemu-system-arm", "-M", "mps2-an386", "-display", "none", "-monitor", "none",
+                             "-nodefaults", "-serial", f"tcp:127.0.0.1:{port},server=on,wait=off", "-icount",
+                             "shift=0,sleep=off", "-kernel", str(tmp_path / "b" / "firmware" / f"{name}.elf")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(100):  # until QEMU listens
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.1).close()
+                break
+            except OSError:
+                time.sleep(0.05)
+        r = CliRunner().invoke(app, ["hil", str(SPEC), "--port", f"socket://127.0.0.1:{port}", "--out",
+                                     str(tmp_path / "r"), "--set", "simulation.steps=30", "--no-plots"])
+    finally:
+        qemu.terminate()
+        qemu.wait(5)
+    assert r.exit_code == 0, r.output
+    rep = json.loads((tmp_path / "r" / "hil.json").read_text())
+    assert rep["vs_host_build"]["max_abs_u_difference"] <= 1e-5 and rep["board_info"]["tick_hz"] == 25e6

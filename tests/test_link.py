@@ -237,3 +237,47 @@ def test_cli_hil_on_the_host_board(tmp_path):
     assert rep["vs_exact_mpc"]["max_abs_u_difference"] <= 2e-5
     assert rep["link"]["bad_frames"] == 0 and rep["board_info"]["method"] == "dual_active_set"
     assert (tmp_path / "r" / "plots" / "hil_vs_exact.png").exists() and (tmp_path / "r" / "trajectory.csv").exists()
+
+
+def test_board_program_under_asan_and_ubsan_on_a_hostile_stream(project, tmp_path):
+    """The host board (protocol + solver, the firmware's code) built with the sanitizers, fed noise, truncated,
+    corrupted, oversized and good frames on standard input: it answers every good request and nothing breaks."""
+    problem, folder, name = project
+    exe = tmp_path / "board_san"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-g", "-O1",
+                    "-fsanitize=address,undefined", "-fno-sanitize-recover=all", str(folder / "host_board.c"),
+                    str(folder / f"{name}_link.c"), str(folder / f"{name}.c"), "-o", str(exe)], check=True)
+    rng = np.random.default_rng(7)
+    stream = bytearray(rng.integers(0, 256, 300, dtype=np.uint8).tobytes())
+    good = 0
+    for k in range(40):
+        frame = bytearray(encode(STATE, [float(k + 1), *rng.uniform(-0.2, 0.2, 3)]))
+        kind = k % 4
+        if kind == 1:
+            frame[3 + int(rng.integers(12))] ^= 0x40
+        elif kind == 2:
+            frame = frame[:7]  # cut short: eats into the next frame, which then fails its CRC too
+        else:
+            good += 1
+        stream += frame + bytes([0xA5, 0x02, 255]) * (kind == 3)
+    stream += encode(HELLO)
+    out = subprocess.run([str(exe)], input=bytes(stream), capture_output=True, timeout=60)
+    assert out.returncode == 0, out.stderr.decode()[-2000:]
+    frames = Decoder().feed(out.stdout)
+    types = [f.type for f in frames]
+    assert types[0] == BOOT and types[-1] == INFO
+    answered = {f.values[0] for f in frames if f.type == INPUT}
+    # every good frame not swallowed by a cut predecessor is answered (a cut frame takes the next one along:
+    # the board NACKs the merged bytes and the host re-sends), and every bad frame gets a NACK
+    assert {float(k + 1) for k in range(0, 40, 4)} <= answered and good == 20
+    assert types.count(NACK) >= 20 and all(f.values[1] in (0.0, 1.0, 2.0) for f in frames if f.type == INPUT)
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")
+def test_cmake_builds_the_generated_project(project, tmp_path):
+    _, folder, name = project
+    build = tmp_path / "build"
+    subprocess.run(["cmake", "-S", str(folder), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"], check=True,
+                   capture_output=True)
+    subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
+    assert (build / f"lib{name}.so").exists() and (build / f"{name}_host_board").exists()
