@@ -88,53 +88,44 @@ def _fgm_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
 
 
 def das_data(qp: CondensedQP) -> dict[str, np.ndarray]:
-    """The least-distance form of the condensed QP: H = S'S with S lower triangular (the Cholesky factor of H
-    with the variables in reverse order), M = [I; E] S^-1, the bound shift K (its first nv rows H^-1 F) and the
-    bounds LO0, HI0 of M v (see templates/hilo_mpc_das.c.j2). S^-1 is lower triangular too, so M keeps the
-    causal structure of E (row k of the predicted states depends on u_0..u_k only): about half the entries of
-    an upper factor's M, and half the work of every constraint check."""
+    """The dual data of the condensed QP for templates/hilo_mpc_das.c.j2. With C = [I; E] (the input box, then
+    the state rows) and H = S'S: the least-distance form min 1/2 |v|^2, v = S U + S^-T F x, whose constraint
+    rows are M = C S^-1 with bounds LO0 + K x <= M v <= HI0 + K x (K's first nv rows are H^-1 F), and the Gram
+    matrix G = M M' = C H^-1 C' from which the method reads everything. S is lower triangular (the Cholesky
+    factor of H with the variables in reverse order), which keeps M causal like E."""
     import scipy.linalg as sl
 
     nv = qp.H.shape[0]
     J = np.eye(nv)[::-1]
     S = J @ sl.cholesky(J @ qp.H @ J, lower=False) @ J
     Sinv = np.tril(sl.solve_triangular(np.tril(S), np.eye(nv), lower=True))
-    G = Sinv @ (Sinv.T @ qp.F)
-    M = np.vstack([Sinv, qp.E @ Sinv])
-    # entries that are zero by structure (E's causal pattern) come out as rounding noise: cut them
-    M[np.abs(M) < 1e-14 * np.abs(M).max(axis=1, keepdims=True)] = 0.0
-    K = np.vstack([G, qp.L + qp.E @ G])
-    return {"M": M, "K": K, "LO0": np.concatenate([qp.u_lb, qp.lb0]), "HI0": np.concatenate([qp.u_ub, qp.ub0])}
+    G_F = Sinv @ (Sinv.T @ qp.F)
+    C = np.vstack([np.eye(nv), qp.E])
+    M = C @ Sinv
+    gram = C @ np.linalg.solve(qp.H, C.T)
+    K = np.vstack([G_F, qp.L + qp.E @ G_F])
+    return {"M": M, "G": 0.5 * (gram + gram.T), "K": K, "LO0": np.concatenate([qp.u_lb, qp.lb0]),
+            "HI0": np.concatenate([qp.u_ub, qp.ub0])}
 
 
 def _das_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
     d = das_data(qp)
     precision, nv = s.precision, ctx["nv"]
-    M = d["M"]
-    first, last, packed, off = [], [], [], []
-    for row in M:
-        # the span of nonzeros, padded with zeros to a multiple of 4 (the kernels then need no tail loop)
-        nz = np.flatnonzero(row)
-        a, b = (int(nz[0]), int(nz[-1]) + 1) if len(nz) else (0, 0)
-        pad = -(b - a) % 4
-        off.append(len(packed))
-        first.append(a)
-        last.append(b + pad)
-        packed.extend(row[a:b])
-        packed.extend([0.0] * pad)
-    nnz = max(len(packed), 1)
+    G = d["G"]
+    nr = G.shape[0]
+    gram = np.concatenate([G[i, :i + 1] for i in range(nr)])
     max_iter = s.max_iter if s.max_iter is not None else 4 * nv
     return {
-        "nr": M.shape[0], "max_iter": max_iter, "warm": int(s.warm_start), "tol": _scalar(tol, precision),
-        "tol_text": f"{tol:g}", "sing": _scalar(1e-10 if precision == "double" else 1e-5, precision),
+        "nr": nr, "max_iter": max_iter, "warm": int(s.warm_start),
+        "tol": _scalar(tol, precision), "tol_text": f"{tol:g}",
+        "sing": _scalar(1e-10 if precision == "double" else 1e-5, precision),
         "iteration_text": "active-set changes, at most " + str(max_iter),
-        "method_text": f"dual active-set on the least-distance form (at most {max_iter} iterations, tolerance "
-                       f"{tol:g}, {'warm start from the previous working set and its factor' if s.warm_start else 'cold start'}).",
-        "index_type": "unsigned short" if nnz < 65536 else "unsigned long", "nnz": nnz,
-        "M": _fmt(packed or [0.0], precision), "off": _ints(off), "first": _ints(first), "last": _ints(last),
-        "norm2": _fmt((M * M).sum(axis=1), precision),
-        "inv_norm": _fmt(1.0 / np.maximum(np.sqrt((M * M).sum(axis=1)), 1e-300), precision), "K": _fmt(d["K"], precision),
-        "lo0": _fmt(_bounded(d["LO0"], precision), precision), "hi0": _fmt(_bounded(d["HI0"], precision), precision)}
+        "method_text": f"dual active-set on the Gram matrix of the constraints (at most {max_iter} iterations, "
+                       f"tolerance {tol:g}, {'warm start from the previous working set and its factor' if s.warm_start else 'cold start'}).",
+        "index_type": "unsigned short" if nr < 65536 else "unsigned long", "ngram": len(gram),
+        "gram": _fmt(gram, precision), "inv_norm": _fmt(1.0 / np.sqrt(np.maximum(np.diag(G), 1e-300)), precision),
+        "K": _fmt(d["K"], precision), "lo0": _fmt(_bounded(d["LO0"], precision), precision),
+        "hi0": _fmt(_bounded(d["HI0"], precision), precision)}
 
 
 TEMPLATE = {"fgm": "hilo_mpc_fgm.c.j2", "dual_active_set": "hilo_mpc_das.c.j2"}

@@ -70,14 +70,14 @@ def test_meets_the_accuracy_targets_on_random_feasible_states(qp, precision):
         assert worst_v <= 1e-6 and worst_gap <= 1e-6
 
 
-def test_least_distance_form_is_the_same_qp(qp):
+def test_dual_data_is_the_same_qp(qp):
     """With v = S U + S^-T F x: M v - K x = (U, E U - L x), whose bounds are LO0 = (u_lb, lb0), HI0 likewise:
-    exactly the condensed QP's constraints lb0 + L x <= E U <= ub0 + L x."""
+    exactly the condensed QP's constraints lb0 + L x <= E U <= ub0 + L x; and G = M M' = C H^-1 C'."""
+    import scipy.linalg as sl
+
     d = das_data(qp)
     x0 = np.array([0.2, -0.03, 0.4])
     U = np.random.default_rng(0).normal(size=qp.H.shape[0]) * 0.05
-    import scipy.linalg as sl
-
     J = np.eye(len(U))[::-1]
     S = J @ sl.cholesky(J @ qp.H @ J) @ J
     assert np.allclose(np.triu(S, 1), 0) and np.allclose(S.T @ S, qp.H)
@@ -85,7 +85,9 @@ def test_least_distance_form_is_the_same_qp(qp):
     np.testing.assert_allclose(d["M"] @ v - d["K"] @ x0, np.concatenate([U, qp.E @ U - qp.L @ x0]), atol=1e-10)
     np.testing.assert_array_equal(d["LO0"], np.concatenate([qp.u_lb, qp.lb0]))
     np.testing.assert_array_equal(d["HI0"], np.concatenate([qp.u_ub, qp.ub0]))
-    assert np.count_nonzero(d["M"]) == 2 * 210  # both blocks lower triangular: the causal structure kept
+    np.testing.assert_allclose(d["G"], d["M"] @ d["M"].T, atol=1e-12 * np.abs(d["G"]).max())
+    nv = len(U)
+    assert not np.triu(d["M"][:nv], 1).any() and not np.triu(d["M"][nv:], 1).any()  # causal: both blocks lower
 
 
 def test_warm_start_gives_the_same_solution_in_fewer_iterations(qp):
