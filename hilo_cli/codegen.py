@@ -1,5 +1,7 @@
 """Writer: C99 sources of a condensed linear MPC solver, rendered from templates/ with StrictUndefined.
 
+Method "dual_active_set" (the default): a dual active-set method that reads everything from the Gram matrix
+G = C H^-1 C' of the constraint rows, computed here (see das_data and templates/hilo_mpc_das.c.j2).
 Method "fgm": augmented Lagrangian outer loop around Nesterov's fast gradient method on the input box
 (muAO-MPC's algorithm). Step size 1/L with L = lambda_max(H + mu E'E) and the momentum
 (sqrt(L) - sqrt(m))/(sqrt(L) + sqrt(m)), m = lambda_min(H), are computed here, at generation time. The
