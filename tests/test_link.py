@@ -281,3 +281,16 @@ def test_cmake_builds_the_generated_project(project, tmp_path):
                    capture_output=True)
     subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
     assert (build / f"lib{name}.so").exists() and (build / f"{name}_host_board").exists()
+
+
+def test_cli_hil_refuses_what_it_cannot_do(tmp_path):
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli import app
+
+    r = CliRunner().invoke(app, ["hil", str(SPEC)])
+    assert r.exit_code == 2 and "give either --port URL or --emulate" in r.output
+    r = CliRunner().invoke(app, ["hil", str(SPEC), "--emulate", "fpga"])
+    assert r.exit_code == 2 and "--emulate is qemu or host" in r.output
+    r = CliRunner().invoke(app, ["hil", str(PROBLEMS / "bike_setpoint.yaml"), "--emulate", "host"])
+    assert r.exit_code == 2 and "bike_setpoint.yaml:" in r.output and "needs an lmpc controller" in r.output
