@@ -294,3 +294,59 @@ def test_cli_hil_refuses_what_it_cannot_do(tmp_path):
     assert r.exit_code == 2 and "--emulate is qemu or host" in r.output
     r = CliRunner().invoke(app, ["hil", str(PROBLEMS / "bike_setpoint.yaml"), "--emulate", "host"])
     assert r.exit_code == 2 and "bike_setpoint.yaml:" in r.output and "needs an lmpc controller" in r.output
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="needs g++")
+def test_arduino_sketch_builds_and_answers_with_a_stand_in_core(project, tmp_path):
+    """The sketch compiled as C++ with Arduino.h included first (as the Arduino IDE does) against a stand-in for the Arduino core whose Serial
+    replays bytes: setup() announces the board, loop() answers a STATE with the solver's input."""
+    _, folder, name = project
+    sketch = folder / "arduino" / name
+    (tmp_path / "Arduino.h").write_text("""#pragma once
+#include <stddef.h>
+#include <stdint.h>
+struct FakeSerial {
+    const uint8_t *in; size_t n_in, pos; uint8_t out[4096]; size_t n_out;
+    void begin(long) {}
+    explicit operator bool() const { return true; }
+    int available() { return (int)(n_in - pos); }
+    int read() { return in[pos++]; }
+    size_t write(const uint8_t *b, int n) { for (int i = 0; i < n; ++i) out[n_out++] = b[i]; return (size_t)n; }
+};
+extern FakeSerial Serial;
+unsigned long micros();
+""")
+    (tmp_path / "core.cpp").write_text("""#include "Arduino.h"
+#include <stdio.h>
+FakeSerial Serial;
+unsigned long micros() { static unsigned long t = 0; return t += 7; }
+void setup();
+void loop();
+int main() {
+    static uint8_t buf[256];
+    size_t n = fread(buf, 1, sizeof buf, stdin);
+    Serial.in = buf; Serial.n_in = n; Serial.pos = 0; Serial.n_out = 0;
+    setup();
+    while (Serial.available() > 0) loop();
+    fwrite(Serial.out, 1, Serial.n_out, stdout);
+    return 0;
+}
+""")
+    objs = []
+    for c in (f"{name}.c", f"{name}_link.c"):
+        obj = tmp_path / (c + ".o")
+        subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c", str(sketch / c), "-o",
+                        str(obj)], check=True)
+        objs.append(str(obj))
+    exe = tmp_path / "sketch"
+    subprocess.run(["g++", "-std=c++11", "-Wall", "-Wextra", "-Werror", f"-I{tmp_path}", f"-I{sketch}", "-include",
+                    "Arduino.h", "-x", "c++",
+                    str(sketch / f"{name}.ino"), "-x", "none", str(tmp_path / "core.cpp"), *objs, "-o", str(exe)],
+                   check=True)
+    out = subprocess.run([str(exe)], input=encode(STATE, [1.0, 0.3, 0.0, 0.0]), capture_output=True, timeout=30)
+    frames = Decoder().feed(out.stdout)
+    assert [f.type for f in frames] == [BOOT, INPUT]
+    assert frames[1].values[0] == 1.0 and frames[1].values[1] == 0.0 and abs(frames[1].values[4] + 0.1) < 1e-6
+    assert frames[0].values[5] == 1e6  # ticks are microseconds on an Arduino
+    for c in (f"{name}.c", f"{name}.h", f"{name}_link.c", f"{name}_link.h"):  # the same sources as the host build
+        assert (sketch / c).read_text() == (folder / c).read_text()
