@@ -180,3 +180,17 @@ def test_generated_solver_is_refused_for_other_controllers():
     text = (PROBLEMS / "bike_setpoint.yaml").read_text()
     with pytest.raises(SpecError, match="generated"):
         problem_from_text(text.replace("type: nmpc", "type: nmpc\n  solver: {name: generated}"))
+
+
+@pytest.mark.parametrize("precision,atol", [("double", 1e-6), ("single", 1e-4)])
+def test_generated_solver_on_another_problem(precision, atol):
+    """lmpc_double_integrator (N 30, speed and input bounds both active on the way, R = 0.01: a badly scaled
+    Hessian): the generated closed loop equals the exact one."""
+    from hilo_cli.closed_loop import run_closed_loop
+
+    spec = PROBLEMS / "lmpc_double_integrator.yaml"
+    gen = run_closed_loop(load_problem(spec, ["controller.solver.name=generated", f"codegen.precision={precision}"]))
+    ref = run_closed_loop(load_problem(spec))
+    assert gen.success and gen.steps == ref.steps == 120
+    np.testing.assert_allclose(gen.U, ref.U, atol=atol)
+    assert np.max(np.abs(gen.X[:, 1])) <= 0.6 + 10 * atol
