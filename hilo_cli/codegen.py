@@ -118,7 +118,7 @@ def _das_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
     gram = np.concatenate([G[i, :i + 1] for i in range(nr)])
     max_iter = s.max_iter if s.max_iter is not None else 4 * nv
     return {
-        "nr": nr, "max_iter": max_iter, "warm": int(s.warm_start),
+        "nr": nr, "ntop": NTOP, "max_iter": max_iter, "warm": int(s.warm_start),
         "tol": _scalar(tol, precision), "tol_text": f"{tol:g}",
         "sing": _scalar(1e-10 if precision == "double" else 1e-5, precision),
         "iteration_text": "active-set changes, at most " + str(max_iter),
@@ -130,6 +130,7 @@ def _das_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
         "hi0": _fmt(_bounded(d["HI0"], precision), precision)}
 
 
+NTOP = 8  # dual active set: violated rows kept from a full check (bench: 8 beat 2, 4, 6, 9, 10, 16)
 TEMPLATE = {"fgm": "hilo_mpc_fgm.c.j2", "dual_active_set": "hilo_mpc_das.c.j2"}
 METHOD_CODE = {"fgm": 0, "dual_active_set": 1}  # as the board reports it in INFO
 

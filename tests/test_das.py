@@ -194,3 +194,15 @@ def test_generated_solver_on_another_problem(precision, atol):
     assert gen.success and gen.steps == ref.steps == 120
     np.testing.assert_allclose(gen.U, ref.U, atol=atol)
     assert np.max(np.abs(gen.X[:, 1])) <= 0.6 + 10 * atol
+
+
+@pytest.mark.parametrize("method", ["dual_active_set", "fgm"])
+def test_warning_free_at_every_optimization_level(qp, tmp_path, method):
+    """-Werror with -O0..-O3, -Os, -Og and -g: GCC's flow warnings (maybe-uninitialized) differ by level."""
+    from hilo_cli.c_project import render_project, write_project
+
+    write_project(render_project(qp, "lat", "spec", Settings(method=method)), tmp_path)
+    for opt in ("-O0", "-O1", "-O2", "-O3", "-Os", "-Og", "-O2 -g", "-O3 -g"):
+        for src in ("lat.c", "lat_link.c"):
+            subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *opt.split(), "-c",
+                            str(tmp_path / src), "-o", str(tmp_path / "x.o")], check=True)

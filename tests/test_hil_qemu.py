@@ -33,6 +33,9 @@ def test_firmware_cross_compiles_strictly_and_fits(tmp_path, method):
     text, data, bss = (int(v) for v in line.split()[:3])
     assert text + data <= 8192  # flash of the solver and its constant data
     assert data == 0  # every constant is const: nothing is copied to RAM
+    for opt in ("-O0", "-Os", "-O3 -g"):  # warning-free at other levels too
+        make(tmp_path, "clean")
+        subprocess.run(["make", "-C", str(tmp_path), "firmware", f"ARM_OPT={opt}"], check=True, capture_output=True)
     flags = subprocess.run(["arm-none-eabi-readelf", "-A", str(tmp_path / "firmware" / f"{name}.elf")],
                            capture_output=True, text=True).stdout
     assert "Tag_ABI_VFP_args: VFP registers" in flags and "7E-M" in flags  # hard float, ARMv7E-M (M4)
