@@ -19,7 +19,18 @@ import numpy as np
 from hilo_cli import __version__
 from hilo_cli.condensing import CondensedQP
 
-TEMPLATES = Path(__file__).resolve().parent.parent / "templates"
+def _templates() -> Path:
+    """templates/ beside the package (a checkout, an editable install) or where a wheel puts it
+    (<prefix>/share/hilo/templates, see pyproject.toml)."""
+    import sys
+
+    for folder in (Path(__file__).resolve().parent.parent / "templates", Path(sys.prefix) / "share" / "hilo" / "templates"):
+        if (folder / "hilo_mpc.h.j2").exists():
+            return folder
+    raise RuntimeError("hilo's templates/ folder is missing from this installation; reinstall hilo")
+
+
+TEMPLATES = _templates()
 
 
 @dataclass
