@@ -267,9 +267,9 @@ def test_board_program_under_asan_and_ubsan_on_a_hostile_stream(project, tmp_pat
     types = [f.type for f in frames]
     assert types[0] == BOOT and types[-1] == INFO
     answered = {f.values[0] for f in frames if f.type == INPUT}
-    # every good frame not swallowed by a cut predecessor is answered (a cut frame takes the next one along:
-    # the board NACKs the merged bytes and the host re-sends), and every bad frame gets a NACK
-    assert {float(k + 1) for k in range(0, 40, 4)} <= answered and good == 20
+    # every good frame is answered, also the ones behind a cut frame (the board feeds a failed frame's bytes
+    # again from the next start byte on), and every bad frame gets a NACK
+    assert answered == {float(k + 1) for k in range(40) if k % 4 in (0, 3)} and good == 20
     assert types.count(NACK) >= 20 and all(f.values[1] in (0.0, 1.0, 2.0) for f in frames if f.type == INPUT)
 
 
