@@ -350,3 +350,55 @@ int main() {
     assert frames[0].values[5] == 1e6  # ticks are microseconds on an Arduino
     for c in (f"{name}.c", f"{name}.h", f"{name}_link.c", f"{name}_link.h"):  # the same sources as the host build
         assert (sketch / c).read_text() == (folder / c).read_text()
+
+
+PENDULUM = """hilo: 1
+name: pendulum_hil
+model:
+  time: continuous
+  dt: 0.05
+  states:
+    theta: {min: -1, max: 1}
+    omega: {}
+  inputs:
+    tau: {min: -4, max: 4}
+  parameters: {g: {value: 9.81}, l: {value: 1.0}, d: {value: 0.2}}
+  equations: |
+    dtheta/dt = omega
+    domega/dt = -g/l*sin(theta) - d*omega + tau
+  x0: {theta: 0.9, omega: 0}
+controller:
+  type: lmpc
+  horizon: 15
+  Q: [10, 1]
+  R: 0.1
+  x_ref: {theta: 0.3}
+  u_ref: {tau: U_REF}
+simulation:
+  steps: 120
+"""
+
+
+def test_hil_with_a_nonlinear_plant_and_a_set_point(tmp_path):
+    """A pendulum held at 0.3 rad (u_ref = g sin 0.3): the host simulates the nonlinear plant, the board solves the
+    linear MPC about the set point in deviation variables; the loop equals the exact MPC's on the same plant."""
+    import math
+
+    from hilo_cli.closed_loop import run_closed_loop
+    from hilo_cli.emulator import HostBoard, generate, open_port
+    from hilo_cli.hil import BoardController
+    from hilo_cli.problem import load_problem
+
+    spec = tmp_path / "pendulum.yaml"
+    spec.write_text(PENDULUM.replace("U_REF", repr(9.81 * math.sin(0.3))))  # the equilibrium input
+    problem = load_problem(spec)
+    name = generate(problem, tmp_path / "board")
+    with HostBoard(tmp_path / "board", name) as board:
+        port = open_port(board.url)
+        res = run_closed_loop(problem, controller=BoardController(problem, Link(port, timeout=1.0)))
+        port.close()
+    ref = run_closed_loop(load_problem(spec))
+    assert res.success and res.steps == 120
+    np.testing.assert_allclose(res.U, ref.U, atol=1e-4)
+    assert abs(res.X[-1, 0] - 0.3) < 1e-3 and np.max(np.abs(res.U)) <= 4 + 1e-6  # at the set point, within bounds
+    assert np.sum(np.abs(res.U[:10] - 4) < 1e-6) >= 3  # the input bound was active on the way
