@@ -206,3 +206,20 @@ def test_warning_free_at_every_optimization_level(qp, tmp_path, method):
         for src in ("lat.c", "lat_link.c"):
             subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *opt.split(), "-c",
                             str(tmp_path / src), "-o", str(tmp_path / "x.o")], check=True)
+
+
+def test_constants_round_trip_and_are_const(qp):
+    import re
+
+    c = render(qp, "lat", "spec", "double")["lat.c"]
+    body = re.search(r"static const real GRAM\[\d+\] = \{ (.*?) \};", c).group(1)
+    G = das_data(qp)["G"]
+    np.testing.assert_array_equal(np.array([float(v) for v in body.split(", ")]),
+                                  np.concatenate([G[i, :i + 1] for i in range(G.shape[0])]))
+    single = render(qp, "lat", "spec", "single")["lat.c"]
+    body = re.search(r"static const real GRAM\[\d+\] = \{ (.*?) \};", single).group(1)
+    values = np.array([float(v.rstrip("f")) for v in body.split(", ")], dtype=np.float32)
+    np.testing.assert_array_equal(values, np.concatenate([G[i, :i + 1] for i in range(G.shape[0])]).astype(np.float32))
+    for text in (c, single):  # every array at file scope that is not state is const
+        for decl in re.findall(r"^static (?!const)[^(]*\[", text, flags=re.M):
+            assert any(k in decl for k in ("act[", "side[", "gw[", "Lf[", "Df[", "in_w[")), decl
