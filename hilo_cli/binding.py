@@ -7,25 +7,17 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shutil
 import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 
-from hilo_cli.compiled import cache_dir
+from hilo_cli.compiled import c_compiler, cache_dir
 from hilo_cli.nmpc import SolveInfo
 
 STATUS = {0: "solved", 1: "iteration limit", 2: "infeasible"}
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-
-
-def compiler() -> str:
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        raise RuntimeError("the generated solver needs a C compiler (gcc or cc) on PATH")
-    return cc
 
 
 def build_library(files: dict[str, str], name: str, extra_flags: tuple[str, ...] = ()) -> Path:
@@ -40,7 +32,7 @@ def build_library(files: dict[str, str], name: str, extra_flags: tuple[str, ...]
         (folder / f"{name}.c").write_text(source)
         (folder / f"{name}.h").write_text(header)
         part = folder / f"lib{name}.{os.getpid()}.so"
-        run = subprocess.run([compiler(), *STRICT, "-O2", "-fPIC", "-shared", *extra_flags, str(folder / f"{name}.c"),
+        run = subprocess.run([c_compiler(), *STRICT, "-O2", "-fPIC", "-shared", *extra_flags, str(folder / f"{name}.c"),
                               "-o", str(part)], capture_output=True, text=True)
         if run.returncode != 0:
             raise RuntimeError(f"compiling the generated solver failed:\n{run.stderr[-2000:]}")
@@ -85,12 +77,12 @@ class GeneratedMPC:
 
     def __init__(self, problem):
         from hilo_cli.c_project import c_name, settings_from_spec
-        from hilo_cli.condensing import condense_controller
+        from hilo_cli.condensing import condense_linear_mpc
         from hilo_cli.lmpc import LinearMPC
 
         c = problem.spec.controller
         self.mpc = LinearMPC(c, problem.model, problem.smap, problem.base_dir)
-        self.qp = condense_controller(problem)
+        self.qp = condense_linear_mpc(self.mpc, problem.model)
         cg = problem.spec.codegen
         self.settings = settings_from_spec(cg)
         self.solver = load_generated(self.qp, cg.name or c_name(problem.spec.name), self.settings)

@@ -23,11 +23,11 @@ def settings_from_spec(cg) -> Settings:
 
 
 def ram_estimate(ctx: dict) -> int:
-    """Static and stack bytes of the solver, roughly: the factor and a few vectors for the active-set method,
-    a few vectors for fgm."""
+    """Static and stack bytes of the solver, roughly: the factor, the working set's columns of G and a few
+    vectors for the active-set method (lateral car, float: 4,988 static + the stack), a few vectors for fgm."""
     size = 4 if ctx["real"] == "float" else 8
     nv, nr = ctx["nv"], ctx["nv"] + ctx["m"]
-    return size * (nv * nv + 8 * nv + 2 * nr) + nr if "nr" in ctx else size * (6 * nv + 6 * ctx["m"])
+    return size * (nv * nv + nr * nv + 8 * nv + 2 * nr) + nr if "nr" in ctx else size * (6 * nv + 6 * ctx["m"])
 
 
 def render_project(qp: CondensedQP, name: str, spec: str, settings: Settings) -> dict[str, str]:

@@ -102,22 +102,14 @@ def _fgm_context(qp: CondensedQP, s: Settings, ctx: dict, tol: float) -> dict:
 
 def das_data(qp: CondensedQP) -> dict[str, np.ndarray]:
     """The dual data of the condensed QP for templates/hilo_mpc_das.c.j2. With C = [I; E] (the input box, then
-    the state rows) and H = S'S: the least-distance form min 1/2 |v|^2, v = S U + S^-T F x, whose constraint
-    rows are M = C S^-1 with bounds LO0 + K x <= M v <= HI0 + K x (K's first nv rows are H^-1 F), and the Gram
-    matrix G = M M' = C H^-1 C' from which the method reads everything. S is lower triangular (the Cholesky
-    factor of H with the variables in reverse order), which keeps M causal like E."""
-    import scipy.linalg as sl
-
+    the state rows): the Gram matrix G = C H^-1 C' from which the method reads everything, and the bounds of
+    the slacks s = C U + C H^-1 F x: LO0 + K x <= s <= HI0 + K x, K = (H^-1 F; L + E H^-1 F)."""
     nv = qp.H.shape[0]
-    J = np.eye(nv)[::-1]
-    S = J @ sl.cholesky(J @ qp.H @ J, lower=False) @ J
-    Sinv = np.tril(sl.solve_triangular(np.tril(S), np.eye(nv), lower=True))
-    G_F = Sinv @ (Sinv.T @ qp.F)
     C = np.vstack([np.eye(nv), qp.E])
-    M = C @ Sinv
+    G_F = np.linalg.solve(qp.H, qp.F)
     gram = C @ np.linalg.solve(qp.H, C.T)
     K = np.vstack([G_F, qp.L + qp.E @ G_F])
-    return {"M": M, "G": 0.5 * (gram + gram.T), "K": K, "LO0": np.concatenate([qp.u_lb, qp.lb0]),
+    return {"G": 0.5 * (gram + gram.T), "K": K, "LO0": np.concatenate([qp.u_lb, qp.lb0]),
             "HI0": np.concatenate([qp.u_ub, qp.ub0])}
 
 

@@ -19,6 +19,14 @@ from hilo_cli.ocp import Transcription
 BIG = 1e20  # infinite bounds in the residual computation
 
 
+def c_compiler() -> str:
+    """$CC, else gcc, else cc."""
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        raise RuntimeError("compiling generated C needs a C compiler (gcc or cc) on PATH")
+    return cc
+
+
 def cache_dir() -> Path:
     base = os.environ.get("HILO_CACHE") or os.path.join(os.environ.get("XDG_CACHE_HOME") or
                                                         os.path.expanduser("~/.cache"), "hilo")
@@ -56,9 +64,7 @@ def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: 
     if not lib.exists():
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "hilo_step.c").write_text(source)
-        cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-        if cc is None:
-            raise RuntimeError("solver.compile needs a C compiler (gcc or cc) on PATH")
+        cc = c_compiler()
         part = folder / f"hilo_step.{os.getpid()}.so"
         subprocess.run([cc, "-O3", "-march=native", "-fPIC", "-shared", str(folder / "hilo_step.c"), "-o", str(part),
                         "-lm"], check=True, capture_output=True)

@@ -99,9 +99,12 @@ def condense_controller(problem) -> CondensedQP:
     from hilo_cli.lmpc import LinearMPC
 
     c = problem.spec.controller
-    mpc = LinearMPC(c, problem.model, problem.smap, problem.base_dir)
-    m = problem.model
-    xlb, xub = m.bounds["x"]
-    ulb, uub = m.bounds["u"]
+    return condense_linear_mpc(LinearMPC(c, problem.model, problem.smap, problem.base_dir), problem.model)
+
+
+def condense_linear_mpc(mpc, model) -> CondensedQP:
+    """The condensed QP of a built LinearMPC, in its deviation variables, with the model's bounds."""
+    xlb, xub = model.bounds["x"]
+    ulb, uub = model.bounds["u"]
     return condense(mpc.A, mpc.B, mpc.Q, mpc.R, mpc.P, mpc.N, ulb - mpc.ur, uub - mpc.ur, xlb - mpc.xr,
                     xub - mpc.xr)

@@ -12,20 +12,21 @@ from pathlib import Path
 import numpy as np
 
 from hilo_cli.binding import STATUS
+from hilo_cli.codegen import METHOD_CODE
 from hilo_cli.nmpc import SolveInfo
 from hilo_cli.serial_link import Link
 
-METHODS = {0: "fgm", 1: "dual_active_set"}
+METHODS = {code: name for name, code in METHOD_CODE.items()}  # as the board reports them in INFO
+
 
 
 class BoardController:
     """The controller interface (solve(x, t, z) -> (u, SolveInfo)) over a Link to a board."""
 
     def __init__(self, problem, link: Link, instructions_per_tick: float | None = None):
-        from hilo_cli.lmpc import LinearMPC
+        from hilo_cli.lqr import set_point
 
-        c = problem.spec.controller
-        self.mpc = LinearMPC(c, problem.model, problem.smap, problem.base_dir)
+        self.xr, self.ur = set_point(problem.spec.controller, problem.model, problem.smap)
         self.link = link
         self.info = link.info or link.hello()
         m = problem.model
@@ -40,10 +41,10 @@ class BoardController:
 
     def solve(self, x: np.ndarray, t: float = 0.0, z0=None) -> tuple[np.ndarray, SolveInfo]:
         self.seq += 1
-        dx = np.asarray(x, float) - self.mpc.xr
+        dx = np.asarray(x, float) - self.xr
         ans = self.link.solve(self.seq, dx)
         self.sent.append(dx.astype(np.float32).astype(float))
-        u = np.array(ans.u, float) + self.mpc.ur
+        u = np.array(ans.u, float) + self.ur
         extra = {"round_trip_ms": ans.round_trip * 1e3, "board_ticks": ans.ticks, "board_iterations": ans.iterations,
                  "board_status": ans.status, "tries": ans.tries}
         if self.ipt is not None:

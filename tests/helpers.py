@@ -76,3 +76,23 @@ def bvls_reference(A, B, Q, R, P, x0, N, lb, ub):
     res = lsq_linear(np.vstack(M), np.concatenate(rhs), bounds=(np.tile(lb, N), np.tile(ub, N)), method="bvls",
                      tol=1e-14)
     return res.x.reshape(N, nu)
+
+
+class ExactQP:
+    """The condensed QP solved exactly by qpOASES (an independent reference for the generated solvers); the
+    CasADi solver is built once and called per state: exact(x0) -> (U, success)."""
+
+    def __init__(self, qp):
+        import casadi as ca
+
+        self.qp = qp
+        self.solver = ca.conic("exact", "qpoases", {"h": ca.DM(qp.H).sparsity(), "a": ca.DM(qp.E).sparsity()},
+                               {"printLevel": "none", "error_on_fail": False})
+
+    def __call__(self, x0):
+        import numpy as np
+
+        qp = self.qp
+        lb, ub = qp.bounds(x0)
+        sol = self.solver(h=qp.H, g=qp.gradient(x0), a=qp.E, lbx=qp.u_lb, ubx=qp.u_ub, lba=lb, uba=ub)
+        return np.array(sol["x"]).ravel(), bool(self.solver.stats()["success"])

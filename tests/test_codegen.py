@@ -12,7 +12,7 @@ import pytest
 from hilo_cli.codegen import Settings, render, write
 from hilo_cli.condensing import condense, condense_controller
 from hilo_cli.problem import load_problem
-from helpers import PROBLEMS
+from helpers import PROBLEMS, ExactQP
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -83,14 +83,6 @@ def test_output_is_deterministic_and_constants_round_trip():
     np.testing.assert_array_equal(np.array([float(v) for v in body.split(", ")]), qp.H.ravel())
 
 
-def exact(qp, x0):
-    import casadi as ca
-
-    s = ca.conic("exact", "qpoases", {"h": ca.DM(qp.H).sparsity(), "a": ca.DM(qp.E).sparsity()}, {"printLevel": "none"})
-    lb, ub = qp.bounds(x0)
-    return np.array(s(h=qp.H, g=qp.gradient(x0), a=qp.E, lbx=qp.u_lb, ubx=qp.u_ub, lba=lb, uba=ub)["x"]).ravel()
-
-
 @pytest.mark.parametrize("inner", [5, 20, 80])
 def test_fast_gradient_meets_its_a_priori_bound(tmp_path, inner):
     """With only the input box (no general rows) the method is the fast gradient method, whose bound is
@@ -110,11 +102,13 @@ def test_fast_gradient_meets_its_a_priori_bound(tmp_path, inner):
     files, so, solve = build(qp, tmp_path, "double", fgm(1, inner), name=so_name)
     f = lambda U, x0: 0.5 * U @ qp.H @ U + U @ qp.gradient(x0)  # noqa: E731
     rng = np.random.default_rng(5)
+    exact = ExactQP(qp)
     for _ in range(20):
         x0 = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1), rng.uniform(-1, 1)])
         so[f"{so_name}_init"]()
         U = solve(x0)
-        Us = exact(qp, x0)
+        Us, ok = exact(x0)
+        assert ok
         U0 = np.zeros_like(Us)
         bound = (1 - np.sqrt(m / L)) ** inner * (f(U0, x0) - f(Us, x0) + m / 2 * np.sum((U0 - Us) ** 2))
         assert f(U, x0) - f(Us, x0) <= bound + 1e-12
@@ -123,13 +117,14 @@ def test_fast_gradient_meets_its_a_priori_bound(tmp_path, inner):
 
 def test_more_iterations_approach_the_exact_solution(tmp_path):
     qp = lateral_qp()
+    exact = ExactQP(qp)
     errors = []
     for outer, inner in ((2, 10), (10, 50), (50, 200)):
         _, so, solve = build(qp, tmp_path / f"{outer}", "double", fgm(outer, inner))
         worst = 0.0
         for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3], [0.1, -0.06, -0.4]):
             so.lateral_init()
-            worst = max(worst, np.abs(solve(np.array(x0)) - exact(qp, np.array(x0))).max())
+            worst = max(worst, np.abs(solve(np.array(x0)) - exact(np.array(x0))[0]).max())
         errors.append(worst)
     assert errors[0] > errors[1] > errors[2]
 

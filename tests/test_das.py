@@ -12,7 +12,7 @@ from hilo_cli.binding import load_generated
 from hilo_cli.codegen import Settings, das_data, render
 from hilo_cli.condensing import condense_controller
 from hilo_cli.problem import load_problem
-from helpers import PROBLEMS, problem_from_text
+from helpers import PROBLEMS, ExactQP, problem_from_text
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
@@ -27,16 +27,6 @@ def cache(tmp_path_factory, monkeypatch):
     monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
 
 
-def exact(qp, x0):
-    import casadi as ca
-
-    s = ca.conic("exact", "qpoases", {"h": ca.DM(qp.H).sparsity(), "a": ca.DM(qp.E).sparsity()},
-                 {"printLevel": "none", "error_on_fail": False})
-    lb, ub = qp.bounds(x0)
-    sol = s(h=qp.H, g=qp.gradient(x0), a=qp.E, lbx=qp.u_lb, ubx=qp.u_ub, lba=lb, uba=ub)
-    return np.array(sol["x"]).ravel(), bool(s.stats()["success"])
-
-
 def violation(qp, U, x0):
     lb, ub = qp.bounds(x0)
     EU = qp.E @ U
@@ -45,10 +35,11 @@ def violation(qp, U, x0):
 
 def feasible_states(qp, n, seed=3):
     rng = np.random.default_rng(seed)
+    exact = ExactQP(qp)
     out = []
     while len(out) < n:
         x0 = np.array([rng.uniform(-0.5, 0.5), rng.uniform(-0.1, 0.1), rng.uniform(-1.5, 1.5)])
-        Us, ok = exact(qp, x0)
+        Us, ok = exact(x0)
         if ok:
             out.append((x0, Us))
     return out
@@ -71,23 +62,23 @@ def test_meets_the_accuracy_targets_on_random_feasible_states(qp, precision):
 
 
 def test_dual_data_is_the_same_qp(qp):
-    """With v = S U + S^-T F x: M v - K x = (U, E U - L x), whose bounds are LO0 = (u_lb, lb0), HI0 likewise:
-    exactly the condensed QP's constraints lb0 + L x <= E U <= ub0 + L x; and G = M M' = C H^-1 C'."""
-    import scipy.linalg as sl
-
+    """The slacks s = C U + C H^-1 F x minus K x are (U, E U - L x), whose bounds are LO0 = (u_lb, lb0), HI0
+    likewise: exactly the condensed QP's constraints lb0 + L x <= E U <= ub0 + L x; and G = C H^-1 C' is the Gram
+    matrix of the least-distance rows M = C S^-1 for H = S'S."""
     d = das_data(qp)
+    nv = qp.H.shape[0]
+    C = np.vstack([np.eye(nv), qp.E])
     x0 = np.array([0.2, -0.03, 0.4])
-    U = np.random.default_rng(0).normal(size=qp.H.shape[0]) * 0.05
-    J = np.eye(len(U))[::-1]
-    S = J @ sl.cholesky(J @ qp.H @ J) @ J
-    assert np.allclose(np.triu(S, 1), 0) and np.allclose(S.T @ S, qp.H)
-    v = S @ U + np.linalg.solve(S.T, qp.gradient(x0))
-    np.testing.assert_allclose(d["M"] @ v - d["K"] @ x0, np.concatenate([U, qp.E @ U - qp.L @ x0]), atol=1e-10)
+    U = np.random.default_rng(0).normal(size=nv) * 0.05
+    s = C @ (U + np.linalg.solve(qp.H, qp.gradient(x0)))
+    np.testing.assert_allclose(s - d["K"] @ x0, np.concatenate([U, qp.E @ U - qp.L @ x0]), atol=1e-10)
     np.testing.assert_array_equal(d["LO0"], np.concatenate([qp.u_lb, qp.lb0]))
     np.testing.assert_array_equal(d["HI0"], np.concatenate([qp.u_ub, qp.ub0]))
-    np.testing.assert_allclose(d["G"], d["M"] @ d["M"].T, atol=1e-12 * np.abs(d["G"]).max())
-    nv = len(U)
-    assert not np.triu(d["M"][:nv], 1).any() and not np.triu(d["M"][nv:], 1).any()  # causal: both blocks lower
+    S = np.linalg.cholesky(qp.H).T  # H = S'S
+    M = C @ np.linalg.inv(S)
+    np.testing.assert_allclose(d["G"], M @ M.T, atol=1e-12 * np.abs(d["G"]).max())
+    v = S @ U + np.linalg.solve(S.T, qp.gradient(x0))  # the least-distance variable: s = M v
+    np.testing.assert_allclose(M @ v, s, atol=1e-10)
 
 
 def test_warm_start_gives_the_same_solution_in_fewer_iterations(qp):
@@ -119,7 +110,7 @@ def test_iteration_bound_and_infeasible_status(qp):
     full.init()
     # heading 0.09 turning at 2 rad/s: psi leaves the bound before any steering can stop it
     U, status, iters = full.solve(np.array([0.0, 0.09, 2.0]))
-    assert exact(qp, np.array([0.0, 0.09, 2.0]))[1] is False
+    assert ExactQP(qp)(np.array([0.0, 0.09, 2.0]))[1] is False
     assert status == 2 and np.all(np.abs(U) <= 0.1)
 
 
