@@ -41,7 +41,7 @@ long long bench_timed_solve(const bench_real *x, bench_real *u, int *status)
 
 
 def variants():
-    from hilo_cli.codegen import Settings
+    from hilo_cli.embedded.codegen import Settings
 
     return [("hilo dual active set, float", "hilo", Settings(precision="single")),
             ("hilo dual active set, double", "hilo", Settings(precision="double")),
@@ -53,12 +53,13 @@ def variants():
 
 class Variant:
     def __init__(self, label, kind, settings, qp, mpc, folder: Path):
-        from hilo_cli.c_project import render_project, write_project
+        from hilo_cli.embedded.c_project import render_project
+        from hilo_cli.embedded.codegen import write
 
         self.label, self.kind, self.precision = label, kind, settings.precision
         folder.mkdir(parents=True, exist_ok=True)
         files = render_project(qp, "bench", "problems/lateral_car_hil.yaml", settings)
-        write_project(files, folder)
+        write(files, folder)
         self.includes = [folder]
         if kind == "hilo":
             self.sources = [folder / "bench.c"]
@@ -127,11 +128,11 @@ def violation(qp, U, x0):
 
 
 def board_instructions(v: Variant, states, cold: bool):
-    from hilo_cli.emulator import INSTRUCTIONS_PER_TICK, QemuBoard, open_port
-    from hilo_cli.serial_link import Link
+    from hilo_cli.hil.boards import INSTRUCTIONS_PER_TICK, QemuBoard, open_port
+    from hilo_cli.hil.link import Link
 
     out = []
-    with QemuBoard(v.elf.parent, "bench", elf=v.elf) as board:
+    with QemuBoard(v.elf) as board:
         port = open_port(board.url)
         link = Link(port, timeout=5.0)
         link.hello(reset=True)
@@ -148,13 +149,13 @@ def main():
     ap.add_argument("--states", type=int, default=1000)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "embedded.txt")
     args = ap.parse_args()
-    from hilo_cli.condensing import condense_controller
-    from hilo_cli.lmpc import LinearMPC
-    from hilo_cli.problem import load_problem
+    from hilo_cli.control.condensing import condense_controller
+    from hilo_cli.control.lmpc import linear_mpc_data
+    from hilo_cli.loop.problem import load_problem
 
     problem = load_problem(ROOT / "problems" / "lateral_car_hil.yaml")
     qp = condense_controller(problem)
-    mpc = LinearMPC(problem.spec.controller, problem.model, problem.smap, problem.base_dir)
+    mpc = linear_mpc_data(problem)
     exact = exact_solver(qp)
     rng = np.random.default_rng(2026)
     states, optima = [], []

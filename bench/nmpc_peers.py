@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent / "peers"))
-from problems import BIKE, PATH, Plant  # noqa: E402
 import tools  # noqa: E402
+
+from problems import BIKE, PATH, Plant  # noqa: E402
 
 HILO_CONFIGS = {
     "hilo (shipped: ipopt, collocation)": [],

@@ -41,7 +41,7 @@ def main() -> None:
     for name, ts in times.items():
         med = statistics.median(ts)
         print(f"{name:32s} {med * 1e3:10.1f} {min(ts) * 1e3:8.1f} {med / base:9.1f}")
-    probe = ("import sys; from typer.testing import CliRunner; from hilo_cli.cli import app; "
+    probe = ("import sys; from typer.testing import CliRunner; from hilo_cli.cli.app import app; "
              f"CliRunner().invoke(app, ['--help']); CliRunner().invoke(app, ['validate', {spec!r}]); "
              "print('torch imported' if 'torch' in sys.modules else 'torch not imported')")
     print(subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True).stdout.strip())

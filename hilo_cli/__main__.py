@@ -1,3 +1,3 @@
-from hilo_cli.cli import main
+from hilo_cli.cli.app import main
 
 main()

@@ -1,8 +1,25 @@
-"""The one error type a user ever sees: a problem in a spec, located at file:line:column."""
+"""The errors hilo reports. Every error meant for a user is a HiloError: the command line prints its
+``format()`` as one paragraph, without a traceback, and exits with its ``exit_code``; anything else that
+escapes is an internal error (exit code 3, the traceback written to a file).
+
+    HiloError             exit 1 unless a subclass says otherwise
+      SpecError           exit 2: what the user wrote is wrong (also a ValueError), located at file:line:column
+        SpecErrors        several independent SpecErrors found in one pass, one line each
+      ParseError          an equation string that does not parse, at a character offset (also a ValueError);
+                          the builders turn it into a located SpecError
+      LinkError           exit 1: a board did not answer over the serial line
+      BoardError          exit 1: an emulated board could not be built or started
+      ToolchainError      exit 1: the C compiler (or another tool hilo runs) is missing or failed
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+EXIT_RUN_FAILED = 1
+EXIT_SPEC_ERROR = 2
+EXIT_INTERNAL_ERROR = 3
+EXIT_INTERRUPTED = 130
 
 
 @dataclass(frozen=True)
@@ -21,11 +38,22 @@ class Location:
         return f"{self.file}:{self.line}:{self.column}"
 
 
-class SpecError(Exception):
+class HiloError(Exception):
+    """The root of every error hilo reports to a user."""
+
+    exit_code = EXIT_RUN_FAILED
+
+    def format(self) -> str:
+        return str(self)
+
+
+class SpecError(HiloError, ValueError):
     """An error in what the user wrote. Printed as one paragraph, exit code 2, never with a traceback.
 
     ``path`` is the dotted spec path (``model.inputs.delta.max``), ``hint`` says what to do about it.
     """
+
+    exit_code = EXIT_SPEC_ERROR
 
     def __init__(self, message: str, location: Location | None = None, path: str | None = None,
                  hint: str | None = None):
@@ -56,6 +84,30 @@ class SpecErrors(SpecError):
 
     def format(self) -> str:
         return "\n".join(e.format() for e in self.errors)
+
+
+class ParseError(HiloError, ValueError):
+    """An error at a character offset inside an equation string."""
+
+    exit_code = EXIT_SPEC_ERROR
+
+    def __init__(self, message: str, offset: int, hint: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.offset = offset
+        self.hint = hint
+
+
+class LinkError(HiloError):
+    """The board did not answer (a clear, one-paragraph reason)."""
+
+
+class BoardError(HiloError):
+    """The emulated board could not be built or started (what is missing and how to get it)."""
+
+
+class ToolchainError(HiloError):
+    """A tool hilo runs (the C compiler) is missing or failed; the message says which and what it printed."""
 
 
 def dotted(path) -> str:

@@ -2,9 +2,8 @@
 
 from pathlib import Path
 
-from hilo_cli.dynamics import build_model
-from hilo_cli.loader import parse_text
-from hilo_cli.problem import Problem, nmpc_parts
+from hilo_cli.load.yaml_reader import parse_text
+from hilo_cli.loop.problem import Problem, build_problem
 from hilo_cli.spec import parse_spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -13,10 +12,7 @@ PROBLEMS = ROOT / "problems"
 
 def problem_from_text(text: str, base_dir: Path = Path("."), name: str = "test.yaml") -> Problem:
     data, smap = parse_text(text, name)
-    spec = parse_spec(data, smap)
-    model = build_model(spec.model, smap, base_dir)
-    cmodel, objective = nmpc_parts(spec, smap, model, base_dir)
-    return Problem(base_dir / name, spec, smap, model, objective, "0" * 64, cmodel)
+    return build_problem(parse_spec(data, smap), smap, base_dir / name, "0" * 64)
 
 
 # A three-state, two-input discrete linear system with coupled weights, shared by the LQ tests

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from hilo_cli.cli import app
+from hilo_cli.cli.app import app
 
 HERE = Path(__file__).parent / "bad_specs"
 

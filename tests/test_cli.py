@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from hilo_cli.cli import app
-from hilo_cli.closed_loop import run_closed_loop
-from hilo_cli.problem import load_problem
-from hilo_cli.results import write_results
+from hilo_cli.cli.app import app
+from hilo_cli.loop.closed_loop import run_closed_loop
+from hilo_cli.loop.problem import load_problem
+from hilo_cli.output.results import write_results
+
 from helpers import PROBLEMS, ROOT
 
 BIKE = str(PROBLEMS / "bike_setpoint.yaml")
@@ -136,7 +137,7 @@ def test_plant_model_mismatch(tmp_path):
 
 
 def test_help_is_fast_and_does_not_import_heavy_modules():
-    code = ("import sys; from hilo_cli.cli import app; "
+    code = ("import sys; from hilo_cli.cli.app import app; "
             "print(','.join(m for m in ('torch', 'casadi', 'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert out.stdout.strip() == ""
@@ -145,7 +146,7 @@ def test_help_is_fast_and_does_not_import_heavy_modules():
 
 
 def test_validate_never_imports_torch():
-    code = ("import sys; from typer.testing import CliRunner; from hilo_cli.cli import app; "
+    code = ("import sys; from typer.testing import CliRunner; from hilo_cli.cli.app import app; "
             f"r = CliRunner().invoke(app, ['validate', {BIKE!r}]); print(r.exit_code, 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.split() == ["0", "False"]

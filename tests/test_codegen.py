@@ -9,9 +9,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from hilo_cli.codegen import Settings, render, write
-from hilo_cli.condensing import condense, condense_controller
-from hilo_cli.problem import load_problem
+from hilo_cli.control.condensing import condense, condense_controller
+from hilo_cli.embedded.codegen import Settings, render, write
+from hilo_cli.loop.problem import load_problem
+
 from helpers import PROBLEMS, ExactQP
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -90,10 +91,9 @@ def test_fast_gradient_meets_its_a_priori_bound(tmp_path, inner):
     full = lateral_qp()
     import scipy.linalg as sl
 
-    from hilo_cli.lmpc import LinearMPC
+    from hilo_cli.control.lmpc import linear_mpc_data
 
-    p = load_problem(PROBLEMS / "lateral_car_hil.yaml")
-    mpc = LinearMPC(p.spec.controller, p.model, p.smap, p.base_dir)
+    mpc = linear_mpc_data(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
     qp = condense(mpc.A, mpc.B, mpc.Q, mpc.R, mpc.P, 20, -0.1, 0.1, np.full(3, -np.inf), np.full(3, np.inf))
     assert qp.E.shape[0] == 0 and full.E.shape[0] == 20
     eig = sl.eigvalsh(qp.H)
@@ -142,7 +142,7 @@ def test_single_and_double_precision_agree(tmp_path):
 def test_cli_codegen(tmp_path):
     from typer.testing import CliRunner
 
-    from hilo_cli.cli import app
+    from hilo_cli.cli.app import app
 
     r = CliRunner().invoke(app, ["codegen", str(PROBLEMS / "lateral_car_hil.yaml"), "--out", str(tmp_path),
                                  "--method", "fgm", "--precision", "single", "--outer", "3", "--inner", "15"])

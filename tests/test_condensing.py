@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from hilo_cli.closed_loop import run_closed_loop
-from hilo_cli.condensing import condense, condense_controller
-from hilo_cli.problem import load_problem
+from hilo_cli.control.condensing import condense_controller
+from hilo_cli.loop.closed_loop import run_closed_loop
+from hilo_cli.loop.problem import load_problem
+
 from helpers import PROBLEMS, matrix_text, problem_from_text
 
 SPEC = PROBLEMS / "lateral_car_hil.yaml"
@@ -23,22 +24,20 @@ def lateral_matrices():
     return M[:3, :3], M[:3, 3:]
 
 
-def sparse_solution(A, B, Q, R, P, N, x0, ulb, uub, xlb, xub, D=None, dlb=None, dub=None):
-    """The same MPC with the states as variables and the dynamics as equalities, solved by DAQP (qrqp reported
-    success on this ill-conditioned sparse problem with a point that broke the psi bound by 0.08)."""
+def sparse_solution(A, B, Q, R, P, N, x0, ulb, uub, xlb, xub, c=None):
+    """The same MPC with the states as variables and the dynamics x+ = A x + B u + c as equalities, solved by
+    DAQP (qrqp reported success on this ill-conditioned sparse problem with a point that broke the psi bound by
+    0.08)."""
     nx, nu = B.shape
+    c = np.zeros(nx) if c is None else np.asarray(c, float)
     X = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
     U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
     J, g, lbg, ubg = 0, [X[0] - x0], [np.zeros(nx)], [np.zeros(nx)]
     for k in range(N):
         J += ca.bilin(ca.DM(Q), X[k], X[k]) + ca.bilin(ca.DM(R), U[k], U[k])
-        g.append(X[k + 1] - ca.mtimes(ca.DM(A), X[k]) - ca.mtimes(ca.DM(B), U[k]))
+        g.append(X[k + 1] - ca.mtimes(ca.DM(A), X[k]) - ca.mtimes(ca.DM(B), U[k]) - c)
         lbg.append(np.zeros(nx))
         ubg.append(np.zeros(nx))
-        if D is not None:
-            g.append(ca.mtimes(ca.DM(D), X[k]))
-            lbg.append(dlb)
-            ubg.append(dub)
     J += ca.bilin(ca.DM(P), X[N], X[N])
     w = ca.vertcat(*[v for k in range(N) for v in (X[k], U[k])], X[N])
     lbw = np.concatenate([np.concatenate([np.full(nx, -np.inf) if k == 0 else xlb, ulb]) for k in range(N)] + [xlb])
@@ -102,21 +101,58 @@ def test_matrices_and_equations_give_the_same_data():
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-9, atol=1e-12, err_msg=name)
 
 
-def test_general_linear_constraints():
-    A, B = lateral_matrices()
-    Q, R = np.diag([10, 1, 0.01]), np.eye(1)
+# a discrete model whose set point is no equilibrium: dx+ = A dx + B du + c with c = f(x_ref, u_ref) - x_ref != 0
+AFFINE = """hilo: 1
+name: drift
+model:
+  time: discrete
+  dt: 0.1
+  states: {p: {}, v: {max: 0.35}}
+  inputs: {u: {min: -1, max: 1}}
+  equations: |
+    p(k+1) = p + 0.1*v
+    v(k+1) = 0.9*v + 0.1*u + 0.05
+  x0: {p: 0, v: 0}
+controller:
+  type: lmpc
+  horizon: 15
+  x_ref: {p: 1}
+  Q: [10, 1]
+  R: 0.1
+simulation: {steps: 60}
+"""
+
+
+def test_affine_model_condenses_to_the_same_qp():
+    """The condensed QP keeps the affine term c: it has the sparse formulation's solution (the bug: c was
+    dropped, so a set point that is no equilibrium gave another QP)."""
+    p = problem_from_text(AFFINE)
+    qp = condense_controller(p)
+    assert qp.affine
+    A, B, c = np.array([[1, 0.1], [0, 0.9]]), np.array([[0.0], [0.1]]), np.array([0.0, 0.05])
+    Q, R = np.diag([10.0, 1.0]), np.array([[0.1]])
     P = sl.solve_discrete_are(A, B, Q, R)
-    D = np.array([[0.0, 0.0, 1.0]])  # |omega| <= 0.5 at k = 0..N-1
-    qp = condense(A, B, Q, R, P, 20, -0.1, 0.1, [-np.inf, -0.1, -np.inf], [np.inf, 0.1, np.inf], D=D,
-                  d_lb=[-0.5], d_ub=[0.5])
-    x0 = np.array([0.3, 0.0, 0.4])
-    Uc = condensed_solution(qp, x0)
-    Us, _ = sparse_solution(A, B, Q, R, P, 20, x0, np.array([-0.1]), np.array([0.1]),
-                            np.array([-np.inf, -0.1, -np.inf]), np.array([np.inf, 0.1, np.inf]), D=D,
-                            dlb=np.array([-0.5]), dub=np.array([0.5]))
-    np.testing.assert_allclose(Uc, Us, atol=1e-7)
-    X = qp.states(Uc, x0)
-    assert np.abs(X[:-1, 2]).max() <= 0.5 + 1e-9 and np.isclose(np.abs(X[:-1, 2]).max(), 0.5, atol=1e-6)
+    for x0 in (np.array([-1.0, 0.0]), np.array([-0.5, 0.2]), np.array([0.3, -0.1])):
+        Uc = condensed_solution(qp, x0)
+        Us, fs = sparse_solution(A, B, Q, R, P, 15, x0, np.array([-1.0]), np.array([1.0]),
+                                 np.array([-np.inf, -np.inf]), np.array([np.inf, 0.35]), c)
+        np.testing.assert_allclose(Uc, Us, atol=1e-7)
+        assert qp.cost(Uc, x0) == pytest.approx(fs, rel=1e-9)
+        X = qp.states(Uc, x0)
+        np.testing.assert_allclose(X[1:], (A @ X[:-1].T + B @ Uc.reshape(-1, 1).T).T + c, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["dual_active_set", "fgm"])
+def test_affine_model_generated_solver_gives_the_sparse_closed_loop(method, tmp_path, monkeypatch):
+    """solver: generated (the C code that hilo codegen and hilo hil emit) on the affine model: the closed loop
+    of the sparse linear MPC (before the fix the generated loop stopped at p = 0.92 instead of 1)."""
+    monkeypatch.setenv("HILO_CACHE", str(tmp_path))
+    extra = "" if method == "dual_active_set" else "  method: fgm\n  outer: 30\n  inner: 200\n  tol: 1e-3\n"
+    sparse = run_closed_loop(problem_from_text(AFFINE))
+    gen = run_closed_loop(problem_from_text(AFFINE.replace("  R: 0.1\n", "  R: 0.1\n  solver: {name: generated}\n")
+                                            + "codegen:\n  precision: double\n" + extra))
+    assert sparse.success and abs(sparse.X[-1, 0] - 1.0) < 0.01  # p settles near its set point (R > 0: an offset)
+    np.testing.assert_allclose(gen.X, sparse.X, atol=1e-5 if method == "dual_active_set" else 2e-3)
 
 
 def test_lateral_car_closed_loop_matches_the_reference_cost():

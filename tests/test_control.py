@@ -5,9 +5,10 @@ import control
 import numpy as np
 import pytest
 
-from hilo_cli.closed_loop import run_closed_loop
-from hilo_cli.controllers import make_controller
-from hilo_cli.problem import load_problem
+from hilo_cli.control.base import build_controller
+from hilo_cli.loop.closed_loop import run_closed_loop
+from hilo_cli.loop.problem import load_problem
+
 from helpers import LQ_A, LQ_B, LQ_Q, LQ_R, PROBLEMS, bvls_reference, linear_spec, matrix_text, problem_from_text
 
 A, B, Q, R = (np.array(M) for M in (LQ_A, LQ_B, LQ_Q, LQ_R))
@@ -25,7 +26,7 @@ LMPC = f"""  type: lmpc
 @pytest.mark.parametrize("solver", ["daqp", "qpoases", "osqp", "qrqp"])
 def test_unconstrained_linear_mpc_is_lqr(solver):
     K, _, _ = control.dlqr(A, B, Q, R)
-    c = make_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver))))
+    c = build_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver))))
     rng = np.random.default_rng(3)
     for _ in range(4):
         x = rng.normal(size=3)
@@ -37,7 +38,7 @@ def test_unconstrained_linear_mpc_is_lqr(solver):
 @pytest.mark.parametrize("solver", ["daqp", "qpoases"])
 def test_linear_mpc_with_active_bounds_equals_exact_qp(solver):
     _, P, _ = control.dlqr(A, B, Q, R)
-    c = make_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver), "min: -0.4, max: 0.3")))
+    c = build_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver), "min: -0.4, max: 0.3")))
     lb, ub = np.array([-0.4, -np.inf]), np.array([0.3, np.inf])
     for x0 in ([3.0, -1.0, 2.0], [-2.5, 0.5, -1.0]):
         c.last = None
@@ -60,7 +61,7 @@ def test_shipped_linear_mpc_problem():
 
 def test_discrete_lqr_gain_equals_python_control():
     K, _, _ = control.dlqr(A, B, Q, R)
-    c = make_controller(problem_from_text(linear_spec(f"  type: lqr\n  Q: {matrix_text(Q)}\n  R: {matrix_text(R)}")))
+    c = build_controller(problem_from_text(linear_spec(f"  type: lqr\n  Q: {matrix_text(Q)}\n  R: {matrix_text(R)}")))
     np.testing.assert_allclose(c.K, K, rtol=1e-8, atol=1e-10)
 
 
@@ -77,10 +78,10 @@ def test_lqr_on_the_linearized_cartpole_equals_python_control():
     p = load_problem(PROBLEMS / "lqr_cartpole.yaml")
     sysd = control.c2d(control.ss(Ac, Bc, np.eye(4), 0), 0.02, method="zoh")
     Kd, _, _ = control.dlqr(sysd.A, sysd.B, Qc, Rc)
-    np.testing.assert_allclose(make_controller(p).K, Kd, rtol=1e-8)
+    np.testing.assert_allclose(build_controller(p).K, Kd, rtol=1e-8)
     p = load_problem(PROBLEMS / "lqr_cartpole.yaml", ["controller.riccati=continuous"])
     Kc, _, _ = control.lqr(Ac, Bc, Qc, Rc)
-    np.testing.assert_allclose(make_controller(p).K, Kc, rtol=1e-8)
+    np.testing.assert_allclose(build_controller(p).K, Kc, rtol=1e-8)
 
 
 def test_lqr_balances_the_nonlinear_cartpole():
@@ -90,10 +91,10 @@ def test_lqr_balances_the_nonlinear_cartpole():
 
 
 def test_finite_horizon_lqr_equals_unconstrained_nmpc():
-    from hilo_cli.nmpc import NMPC
+    from hilo_cli.control.nmpc import NMPC
 
     P = np.diag([5.0, 4.0, 3.0])
-    lqr = make_controller(problem_from_text(linear_spec(
+    lqr = build_controller(problem_from_text(linear_spec(
         f"  type: lqr\n  Q: {matrix_text(Q)}\n  R: {matrix_text(R)}\n  horizon: 6\n  P: {matrix_text(P)}").replace(
         "controller:", "simulation: {steps: 6}\ncontroller:")))
     nmpc = problem_from_text(linear_spec(f"""  type: nmpc
@@ -224,7 +225,7 @@ def test_minimum_time_problem_finds_the_analytic_optimum():
 
 
 def test_control_horizon_holds_the_input():
-    from hilo_cli.nmpc import NMPC
+    from hilo_cli.control.nmpc import NMPC
 
     p = load_problem(PROBLEMS / "double_integrator_discrete.yaml", ["controller.control_horizon=3"])
     mpc = NMPC(p.model, p.objective, p.spec.controller)
@@ -274,7 +275,7 @@ def test_compiled_step_gives_the_same_loop(tmp_path, monkeypatch):
     comp = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over + ["controller.solver.compile=true"]))
     assert comp.success
     np.testing.assert_allclose(comp.X, ref.X, atol=1e-8)
-    assert len(list(tmp_path.glob("*/hilo_step.so"))) == 1  # cached for the next run
+    assert len(list(tmp_path.glob("lib/*/hilo_step.so"))) == 1  # cached for the next run
 
 
 def test_real_time_iteration_tracks_the_converged_loop():

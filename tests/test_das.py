@@ -8,10 +8,11 @@ import subprocess
 import numpy as np
 import pytest
 
-from hilo_cli.binding import load_generated
-from hilo_cli.codegen import Settings, das_data, render
-from hilo_cli.condensing import condense_controller
-from hilo_cli.problem import load_problem
+from hilo_cli.control.condensing import condense_controller
+from hilo_cli.embedded.binding import load_generated
+from hilo_cli.embedded.codegen import Settings, das_data, render
+from hilo_cli.loop.problem import load_problem
+
 from helpers import PROBLEMS, ExactQP, problem_from_text
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -121,7 +122,7 @@ def test_equations_and_matrices_give_the_same_c_data():
 
 
 def test_strict_build_and_sanitizers(qp, tmp_path):
-    from hilo_cli.codegen import write
+    from hilo_cli.embedded.codegen import write
 
     write(render(qp, "lat", "spec", "double"), tmp_path)
     A, B = qp.Phi[3:6].tolist(), qp.Gamma[3:6, 0].tolist()  # x_1 = A x_0 + B u_0: the sampled model itself
@@ -154,7 +155,8 @@ int main(void) {
 
 
 def test_generated_solver_in_hilo_run_matches_the_exact_closed_loop():
-    from hilo_cli.closed_loop import closed_loop_cost, run_closed_loop
+    from hilo_cli.loop.closed_loop import run_closed_loop
+    from hilo_cli.loop.metrics import closed_loop_cost
 
     p = load_problem(PROBLEMS / "lateral_car_hil.yaml", ["controller.solver.name=generated"])
     gen = run_closed_loop(p)
@@ -177,7 +179,7 @@ def test_generated_solver_is_refused_for_other_controllers():
 def test_generated_solver_on_another_problem(precision, atol):
     """lmpc_double_integrator (N 30, speed and input bounds both active on the way, R = 0.01: a badly scaled
     Hessian): the generated closed loop equals the exact one."""
-    from hilo_cli.closed_loop import run_closed_loop
+    from hilo_cli.loop.closed_loop import run_closed_loop
 
     spec = PROBLEMS / "lmpc_double_integrator.yaml"
     gen = run_closed_loop(load_problem(spec, ["controller.solver.name=generated", f"codegen.precision={precision}"]))
@@ -190,9 +192,10 @@ def test_generated_solver_on_another_problem(precision, atol):
 @pytest.mark.parametrize("method", ["dual_active_set", "fgm"])
 def test_warning_free_at_every_optimization_level(qp, tmp_path, method):
     """-Werror with -O0..-O3, -Os, -Og and -g: GCC's flow warnings (maybe-uninitialized) differ by level."""
-    from hilo_cli.c_project import render_project, write_project
+    from hilo_cli.embedded.c_project import render_project
+    from hilo_cli.embedded.codegen import write
 
-    write_project(render_project(qp, "lat", "spec", Settings(method=method)), tmp_path)
+    write(render_project(qp, "lat", "spec", Settings(method=method)), tmp_path)
     for opt in ("-O0", "-O1", "-O2", "-O3", "-Os", "-Og", "-O2 -g", "-O3 -g"):
         for src in ("lat.c", "lat_link.c"):
             subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", *opt.split(), "-c",

@@ -10,12 +10,12 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from hilo_cli.dynamics import build_model
-from hilo_cli.equations import ParseError, parse_expression, parse_program
-from hilo_cli.errors import SpecError
-from hilo_cli.loader import parse_text
+from hilo_cli.errors import ParseError, SpecError
+from hilo_cli.lang.parser import parse_expression, parse_program
+from hilo_cli.lang.translate import check_names, to_casadi
+from hilo_cli.load.yaml_reader import parse_text
+from hilo_cli.model.build import build_model
 from hilo_cli.spec import parse_spec
-from hilo_cli.symbolic import check_names, to_casadi
 
 VARS = {"x": 0.7, "y": -1.3, "z_1": 2.2}
 

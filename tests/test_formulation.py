@@ -6,11 +6,12 @@ import numpy as np
 import scipy.linalg as sl
 from typer.testing import CliRunner
 
-from hilo_cli.cli import app
-from hilo_cli.closed_loop import run_closed_loop
-from hilo_cli.nmpc import NMPC
-from hilo_cli.problem import load_problem
-from hilo_cli.simulator import simulate
+from hilo_cli.cli.app import app
+from hilo_cli.control.nmpc import NMPC
+from hilo_cli.loop.closed_loop import run_closed_loop
+from hilo_cli.loop.problem import load_problem
+from hilo_cli.model.plant import simulate
+
 from helpers import PROBLEMS, problem_from_text
 
 DI = PROBLEMS / "double_integrator_discrete.yaml"

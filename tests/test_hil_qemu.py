@@ -23,8 +23,8 @@ def cache(tmp_path_factory, monkeypatch):
 
 @pytest.mark.parametrize("method", ["dual_active_set", "fgm"])
 def test_firmware_cross_compiles_strictly_and_fits(tmp_path, method):
-    from hilo_cli.emulator import generate, make
-    from hilo_cli.problem import load_problem
+    from hilo_cli.hil.boards import generate, make
+    from hilo_cli.loop.problem import load_problem
 
     name = generate(load_problem(SPEC, [f"codegen.method={method}"]), tmp_path)
     make(tmp_path, "firmware")  # the Makefile's flags: -std=c99 -Wall -Wextra -Werror -pedantic, M4F hard float
@@ -44,7 +44,7 @@ def test_firmware_cross_compiles_strictly_and_fits(tmp_path, method):
 def test_hil_100_steps_on_the_emulated_board(tmp_path):
     from typer.testing import CliRunner
 
-    from hilo_cli.cli import app
+    from hilo_cli.cli.app import app
 
     r = CliRunner().invoke(app, ["hil", str(SPEC), "--emulate", "qemu", "--out", str(tmp_path / "r"), "--build",
                                  str(tmp_path / "b"), "--set", "simulation.steps=100", "--timeout", "5"])
@@ -69,9 +69,9 @@ def test_hil_over_a_socket_url(tmp_path):
 
     from typer.testing import CliRunner
 
-    from hilo_cli.cli import app
-    from hilo_cli.emulator import generate, make
-    from hilo_cli.problem import load_problem
+    from hilo_cli.cli.app import app
+    from hilo_cli.hil.boards import generate, make
+    from hilo_cli.loop.problem import load_problem
 
     name = generate(load_problem(SPEC), tmp_path / "b")
     make(tmp_path / "b", "firmware")

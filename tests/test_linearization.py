@@ -7,9 +7,10 @@ import pytest
 import scipy.linalg as sl
 from typer.testing import CliRunner
 
-from hilo_cli.cli import app
-from hilo_cli.linearization import equilibrium, expm, linearize, zero_order_hold
-from hilo_cli.problem import load_problem
+from hilo_cli.cli.app import app
+from hilo_cli.loop.problem import load_problem
+from hilo_cli.model.linearization import equilibrium, linearize, zero_order_hold
+
 from helpers import PROBLEMS
 
 
@@ -63,16 +64,21 @@ def test_equilibrium_failure_is_reported():
         equilibrium(m, [0.0, 0.0], x_guess=[0, 0, 1, 0])
 
 
-def test_zero_order_hold_matches_scipy():
-    rng = np.random.default_rng(0)
-    for _ in range(5):
-        A = rng.normal(size=(4, 4)) * 3
-        B = rng.normal(size=(4, 2))
-        Ad, Bd = zero_order_hold(A, B, 0.7)
-        M = sl.expm(np.block([[A, B], [np.zeros((2, 6))]]) * 0.7)
-        np.testing.assert_allclose(Ad, M[:4, :4], rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(Bd, M[:4, 4:], rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(expm(A), sl.expm(A), rtol=1e-10, atol=1e-12)
+def test_zero_order_hold_matches_closed_forms():
+    """Double integrator, first-order lag and harmonic oscillator: their sampled matrices in closed form."""
+    dt = 0.7
+    Ad, Bd = zero_order_hold(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), dt)
+    np.testing.assert_allclose(Ad, [[1.0, dt], [0.0, 1.0]], rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(Bd, [[dt ** 2 / 2], [dt]], rtol=1e-14)
+    a, b = -2.5, 3.0
+    Ad, Bd = zero_order_hold(np.array([[a]]), np.array([[b]]), dt)
+    np.testing.assert_allclose(Ad, [[np.exp(a * dt)]], rtol=1e-14)
+    np.testing.assert_allclose(Bd, [[(np.exp(a * dt) - 1) / a * b]], rtol=1e-13)
+    w = 4.0  # x'' = -w^2 x + u
+    Ad, Bd = zero_order_hold(np.array([[0.0, 1.0], [-w * w, 0.0]]), np.array([[0.0], [1.0]]), dt)
+    c, s = np.cos(w * dt), np.sin(w * dt)
+    np.testing.assert_allclose(Ad, [[c, s / w], [-w * s, c]], rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(Bd, [[(1 - c) / w ** 2], [s / w]], rtol=1e-12, atol=1e-13)
 
 
 def test_discrete_linear_model_linearizes_to_its_matrices():

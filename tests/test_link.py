@@ -10,7 +10,10 @@ import subprocess
 import numpy as np
 import pytest
 
-from hilo_cli.serial_link import BOOT, HELLO, INFO, INPUT, NACK, STATE, Decoder, Link, LinkError, crc16, encode
+from hilo_cli.errors import LinkError
+from hilo_cli.hil.link import Link
+from hilo_cli.hil.protocol import BOOT, HELLO, INFO, INPUT, NACK, STATE, Decoder, crc16, encode
+
 from helpers import PROBLEMS
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None,
@@ -25,8 +28,8 @@ def cache(tmp_path_factory, monkeypatch):
 
 @pytest.fixture(scope="module")
 def project(tmp_path_factory):
-    from hilo_cli.emulator import generate
-    from hilo_cli.problem import load_problem
+    from hilo_cli.hil.boards import generate
+    from hilo_cli.loop.problem import load_problem
 
     folder = tmp_path_factory.mktemp("board")
     problem = load_problem(SPEC)
@@ -82,9 +85,9 @@ int stub_take(unsigned char *dst) {{ int i, n = n_out_; for (i = 0; i < n; ++i) 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 def test_c_decoder_answers_good_frames_and_nacks_bad_ones(project):
-    from hilo_cli.binding import load_generated
-    from hilo_cli.c_project import settings_from_spec
-    from hilo_cli.condensing import condense_controller
+    from hilo_cli.control.condensing import condense_controller
+    from hilo_cli.embedded.binding import load_generated
+    from hilo_cli.embedded.codegen import Settings
 
     problem, folder, name = project
     stub = Stub(folder, name)
@@ -101,7 +104,7 @@ def test_c_decoder_answers_good_frames_and_nacks_bad_ones(project):
     assert rets[-1] == -1 and [f.type for f in frames] == [NACK]
     rets, frames = stub.feed(encode(STATE, [1.0, *x]))
     assert rets[-1] == 1 and frames[0].type == INPUT and frames[0].values[0] == 1.0
-    solver = load_generated(condense_controller(problem), name, settings_from_spec(problem.spec.codegen))
+    solver = load_generated(condense_controller(problem), name, Settings.from_spec(problem.spec.codegen))
     solver.init()
     U, status, iters = solver.solve(np.float32(x))
     assert frames[0].values[1:3] == (float(status), float(iters)) and frames[0].values[4] == np.float32(U[0])
@@ -149,8 +152,8 @@ class FaultyPort:
 
 
 def board_loop(problem, port, steps, restart_at=None, board=None):
-    from hilo_cli.closed_loop import run_closed_loop
-    from hilo_cli.hil import BoardController
+    from hilo_cli.hil.runner import BoardController
+    from hilo_cli.loop.closed_loop import run_closed_loop
 
     link = Link(port, timeout=0.1, retries=20)
     ctrl = BoardController(problem, link)
@@ -168,8 +171,8 @@ def board_loop(problem, port, steps, restart_at=None, board=None):
 
 
 def test_bad_line_every_bad_frame_detected_and_no_wrong_input_applied(project):
-    from hilo_cli.emulator import HostBoard, open_port
-    from hilo_cli.hil import host_build_difference
+    from hilo_cli.hil.boards import HostBoard, open_port
+    from hilo_cli.hil.runner import host_build_difference
 
     problem, folder, name = project
     with HostBoard(folder, name) as board:
@@ -190,15 +193,15 @@ def test_bad_line_every_bad_frame_detected_and_no_wrong_input_applied(project):
 
 
 def test_board_restart_mid_run_is_resynchronized(project):
-    from hilo_cli.emulator import HostBoard, open_port
+    from hilo_cli.hil.boards import HostBoard, open_port
 
     problem, folder, name = project
     with HostBoard(folder, name) as board:
         port = open_port(board.url)
         res, link, _ = board_loop(problem, port, 60, restart_at=30, board=board)
         port.close()
-    from hilo_cli.closed_loop import run_closed_loop
-    from hilo_cli.problem import load_problem
+    from hilo_cli.loop.closed_loop import run_closed_loop
+    from hilo_cli.loop.problem import load_problem
 
     ref = run_closed_loop(load_problem(SPEC, ["simulation.steps=60"]))
     assert res.success and res.steps == 60
@@ -209,8 +212,8 @@ def test_board_restart_mid_run_is_resynchronized(project):
 def test_no_board_is_a_clear_timeout(tmp_path):
     from typer.testing import CliRunner
 
-    from hilo_cli.cli import app
-    from hilo_cli.emulator import open_port
+    from hilo_cli.cli.app import app
+    from hilo_cli.hil.boards import open_port
 
     with pytest.raises(LinkError, match="no board answered HELLO"):
         Link(open_port("loop://"), timeout=0.05, retries=1).hello()  # our own frames come back: no answer
@@ -227,7 +230,7 @@ def test_cli_hil_on_the_host_board(tmp_path):
 
     from typer.testing import CliRunner
 
-    from hilo_cli.cli import app
+    from hilo_cli.cli.app import app
 
     r = CliRunner().invoke(app, ["hil", str(SPEC), "--emulate", "host", "--out", str(tmp_path / "r"),
                                  "--set", "simulation.steps=80"])
@@ -286,7 +289,7 @@ def test_cmake_builds_the_generated_project(project, tmp_path):
 def test_cli_hil_refuses_what_it_cannot_do(tmp_path):
     from typer.testing import CliRunner
 
-    from hilo_cli.cli import app
+    from hilo_cli.cli.app import app
 
     r = CliRunner().invoke(app, ["hil", str(SPEC)])
     assert r.exit_code == 2 and "give either --port URL or --emulate" in r.output
@@ -384,10 +387,10 @@ def test_hil_with_a_nonlinear_plant_and_a_set_point(tmp_path):
     linear MPC about the set point in deviation variables; the loop equals the exact MPC's on the same plant."""
     import math
 
-    from hilo_cli.closed_loop import run_closed_loop
-    from hilo_cli.emulator import HostBoard, generate, open_port
-    from hilo_cli.hil import BoardController
-    from hilo_cli.problem import load_problem
+    from hilo_cli.hil.boards import HostBoard, generate, open_port
+    from hilo_cli.hil.runner import BoardController
+    from hilo_cli.loop.closed_loop import run_closed_loop
+    from hilo_cli.loop.problem import load_problem
 
     spec = tmp_path / "pendulum.yaml"
     spec.write_text(PENDULUM.replace("U_REF", repr(9.81 * math.sin(0.3))))  # the equilibrium input

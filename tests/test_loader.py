@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from hilo_cli.errors import SpecError
-from hilo_cli.loader import apply_overrides, load_file, parse_text
-from hilo_cli.problem import load_problem
+from hilo_cli.load.overrides import apply_overrides
+from hilo_cli.load.yaml_reader import load_file, parse_text
+from hilo_cli.loop.problem import load_problem
+
 from helpers import PROBLEMS
 
 
@@ -90,7 +92,7 @@ def test_matrix_from_a_file_in_the_spec_folder(tmp_path):
     spec = tmp_path / "s.yaml"
     spec.write_text(SPEC_WITH_FILE.format(name="data/A.csv"))
     m = load_problem(spec).model
-    from hilo_cli.linearization import linearize
+    from hilo_cli.model.linearization import linearize
 
     np.testing.assert_array_equal(linearize(m, [0, 0], [0])["A"], [[1, 0.1], [0, 1]])
 

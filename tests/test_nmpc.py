@@ -9,9 +9,10 @@ import pytest
 import scipy.linalg as sl
 from typer.testing import CliRunner
 
-from hilo_cli.cli import app
-from hilo_cli.closed_loop import run_closed_loop
-from hilo_cli.nmpc import NMPC
+from hilo_cli.cli.app import app
+from hilo_cli.control.nmpc import NMPC
+from hilo_cli.loop.closed_loop import run_closed_loop
+
 from helpers import LQ_A, LQ_B, LQ_Q, LQ_R, PROBLEMS, bvls_reference, linear_spec, matrix_text, problem_from_text
 
 A, B, Q, R = (np.array(M) for M in (LQ_A, LQ_B, LQ_Q, LQ_R))
@@ -88,7 +89,7 @@ def test_rk4_and_collocation_give_the_same_closed_loop():
 
 
 def test_dae_controller_reaches_its_analytic_steady_state():
-    from hilo_cli.problem import load_problem
+    from hilo_cli.loop.problem import load_problem
 
     p = load_problem(PROBLEMS / "tank_dae.yaml")
     res = run_closed_loop(p)
@@ -104,7 +105,7 @@ def test_dae_controller_reaches_its_analytic_steady_state():
 
 
 def test_dae_with_runge_kutta_in_the_controller():
-    from hilo_cli.problem import load_problem
+    from hilo_cli.loop.problem import load_problem
 
     p = load_problem(PROBLEMS / "tank_dae.yaml", ["model.discretization.method=rk4", "simulation.steps=25"])
     res = run_closed_loop(p)

@@ -4,7 +4,9 @@ import json
 
 import pytest
 
-from hilo_cli.reference import json_schema, markdown_reference
+from hilo_cli.output.schema import json_schema
+from hilo_cli.output.spec_docs import markdown_reference
+
 from helpers import PROBLEMS, ROOT
 
 
@@ -37,7 +39,7 @@ def test_every_field_is_described():
 @pytest.mark.parametrize("spec", sorted(PROBLEMS.glob("*.yaml")), ids=lambda p: p.name)
 def test_shipped_problems_validate_against_the_json_schema(spec):
     jsonschema = pytest.importorskip("jsonschema")
-    from hilo_cli.loader import load_file
+    from hilo_cli.load.yaml_reader import load_file
 
     data, _ = load_file(spec)
     jsonschema.validate(data, json.loads(json_schema()))

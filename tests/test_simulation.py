@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from hilo_cli.simulator import simulate
+from hilo_cli.model.plant import simulate
 from hilo_cli.spec.model import Discretization
+
 from helpers import problem_from_text
 
 LINEAR = """hilo: 1
@@ -95,7 +96,7 @@ model:
 def test_dae_matches_analytic_solution(integrator, disc, tol):
     """x' = -x^2 written as a DAE; x(t) = x0 / (1 + x0 t), and z = x^2 all along."""
     p = problem_from_text(DAE)
-    from hilo_cli.simulator import Plant
+    from hilo_cli.model.plant import Plant
 
     plant = Plant(p.model, integrator=integrator, disc=disc)
     x = p.model.x0.copy()

@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[2]
 class HiloTool:
     def __init__(self, prob: Problem, overrides: list[str]):
         sys.path.insert(0, str(ROOT))
-        from hilo_cli.controllers import make_controller
-        from hilo_cli.problem import load_problem
+        from hilo_cli.control.base import build_controller
+        from hilo_cli.loop.problem import load_problem
 
-        self.c = make_controller(load_problem(ROOT / prob.spec, prob.overrides + overrides))
+        self.c = build_controller(load_problem(ROOT / prob.spec, prob.overrides + overrides))
         self.last = None
 
     def step(self, x):

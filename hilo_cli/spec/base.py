@@ -34,33 +34,51 @@ def _finite(v: Any, what: str) -> float:
     return float(v)
 
 
-_MATRIX_FUNC = re.compile(r"^\s*(diag|eye|zeros)\s*\((.*)\)\s*$")
+MATRIX_CALL = re.compile(r"^\s*(diag|eye|zeros)\s*\((.*)\)\s*$")
+
+
+def matrix_call(v: str) -> tuple[str, list[float]] | None:
+    """'diag(1, 2)' -> ('diag', [1.0, 2.0]); None for a string that is no matrix call. Raises ValueError for
+    arguments that are not numbers."""
+    m = MATRIX_CALL.match(v)
+    if not m:
+        return None
+    return m.group(1), ([float(a) for a in m.group(2).split(",")] if m.group(2).strip() else [])
+
+
+class DataField:
+    """Marks a spec field whose value may name a data file ('matrix': {file: ...}; 'table': {table: ...}), so
+    that the loader finds every file a spec names (spec/files.py)."""
+
+    def __init__(self, kind: str):
+        self.kind = kind
 
 
 def check_matrix(v: Any) -> Any:
     """A matrix is a number, a list (a vector, or a diagonal for weights), a list of rows, a string
-    'diag(1, 2)', 'eye(3)', 'zeros(2, 3)', or {file: name.csv}. Shapes are checked by the builders."""
+    'diag(1, 2)', 'eye(3)', 'zeros(2, 3)', or {file: name.csv} (or name.npz, with 'array' naming one of its
+    arrays). Shapes are checked by the builders."""
     if _is_number(v):
         return _finite(v, "")
     if isinstance(v, str):
-        m = _MATRIX_FUNC.match(v)
-        if not m:
+        try:
+            call = matrix_call(v)
+        except ValueError:
+            raise PydanticCustomError("matrix", "the arguments of {got} must be numbers", {"got": repr(v)}) from None
+        if call is None:
             raise PydanticCustomError("matrix", "expected a matrix, got the string {got}; write a list of rows, "
                                       "'diag(...)', 'eye(n)', 'zeros(n, m)' or a mapping 'file: name.csv'",
                                       {"got": repr(v)})
-        try:
-            args = [float(a) for a in m.group(2).split(",")] if m.group(2).strip() else []
-        except ValueError:
-            raise PydanticCustomError("matrix", "the arguments of {got} must be numbers", {"got": repr(v)}) from None
+        name, args = call
         if not args or not all(math.isfinite(a) for a in args):
             raise PydanticCustomError("matrix", "{got} needs finite numeric arguments", {"got": repr(v)})
-        if m.group(1) in ("eye", "zeros") and not all(a.is_integer() and a >= 0 for a in args):
+        if name in ("eye", "zeros") and not all(a.is_integer() and a >= 0 for a in args):
             raise PydanticCustomError("matrix", "{got} needs whole-number sizes", {"got": repr(v)})
         return v
     if isinstance(v, dict):
-        if set(v) != {"file"} or not isinstance(v["file"], str):
-            raise PydanticCustomError("matrix", "a matrix from a file is a mapping with the one key file, got {got}",
-                                      {"got": repr(v)})
+        if "file" not in v or not set(v) <= {"file", "array"} or not all(isinstance(x, str) for x in v.values()):
+            raise PydanticCustomError("matrix", "a matrix from a file is a mapping with the key file (and, for an "
+                                      ".npz file, array), got {got}", {"got": repr(v)})
         return v
     if isinstance(v, list):
         if not v:
@@ -81,19 +99,21 @@ def check_matrix(v: Any) -> Any:
 
 MATRIX_SCHEMA = {
     "description": "A number, a list (vector or diagonal), a list of rows, 'diag(...)', 'eye(n)', "
-                   "'zeros(n, m)', or {file: name.csv} (relative to the spec's folder).",
+                   "'zeros(n, m)', or {file: name.csv} (or name.npz; relative to the spec's folder).",
     "anyOf": [
         {"type": "number"},
         {"type": "array", "items": {"type": "number"}},
         {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
-        {"type": "string", "pattern": r"^\s*(diag|eye|zeros)\s*\(.*\)\s*$"},
-        {"type": "object", "properties": {"file": {"type": "string", "description": "A CSV file of numbers, "
-                                                    "relative to the spec's folder."}}, "required": ["file"],
-         "additionalProperties": False},
+        {"type": "string", "pattern": MATRIX_CALL.pattern},
+        {"type": "object", "properties": {
+            "file": {"type": "string", "description": "A CSV file of numbers (no header) or an NPZ file, relative "
+                                                      "to the spec's folder."},
+            "array": {"type": "string", "description": "The array of an NPZ file that holds more than one."}},
+         "required": ["file"], "additionalProperties": False},
     ],
 }
 
-Matrix = Annotated[Any, BeforeValidator(check_matrix), WithJsonSchema(MATRIX_SCHEMA)]
+Matrix = Annotated[Any, BeforeValidator(check_matrix), WithJsonSchema(MATRIX_SCHEMA), DataField("matrix")]
 
 
 def check_expr_or_number(v: Any) -> Any:
@@ -132,15 +152,16 @@ def check_refs(v: Any) -> Any:
 
 TABLE_SCHEMA = {"type": "object", "additionalProperties": False, "required": ["table", "column"],
                 "properties": {
-                    "table": {"type": "string", "description": "CSV file with a header row, relative to the "
-                                                               "spec's folder; its first column is the abscissa."},
+                    "table": {"type": "string", "description": "CSV file with a header row (or an NPZ file of "
+                                                               "vectors), relative to the spec's folder; its first "
+                                                               "column is the abscissa."},
                     "column": {"type": "string", "description": "The column holding the reference values."},
                     "over": {"type": "string", "description": "What the first column is: t (time, the default) "
                                                               "or the path variable; values are interpolated "
                                                               "linearly and held beyond the ends."}}}
 EXPR_OR_NUMBER_SCHEMA = {"anyOf": [{"type": "number"}, {"type": "string"}, TABLE_SCHEMA]}
 Refs = Annotated[Any, BeforeValidator(check_refs), WithJsonSchema(
-    {"anyOf": [EXPR_OR_NUMBER_SCHEMA, {"type": "array", "items": EXPR_OR_NUMBER_SCHEMA}]})]
+    {"anyOf": [EXPR_OR_NUMBER_SCHEMA, {"type": "array", "items": EXPR_OR_NUMBER_SCHEMA}]}), DataField("table")]
 
 
 def check_name(v: Any) -> str:

@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BeforeValidator, Field, ValidationInfo, WithJsonSchema, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
-from hilo_cli.spec.base import MATRIX_SCHEMA, Matrix, Refs, Strict, check_expr_or_number, check_matrix
+from hilo_cli.spec.base import MATRIX_SCHEMA, DataField, Matrix, Refs, Strict, check_expr_or_number, check_matrix
 
 
 class CostTerm(Strict):
@@ -182,7 +182,7 @@ def _weight_or_dare(v: Any) -> Any:
 
 
 TerminalWeight = Annotated[Any, BeforeValidator(_weight_or_dare), WithJsonSchema(
-    {"anyOf": [{"const": "dare"}, MATRIX_SCHEMA]})]
+    {"anyOf": [{"const": "dare"}, MATRIX_SCHEMA]}), DataField("matrix")]
 
 
 class QPSolver(Strict):

@@ -1,0 +1,92 @@
+"""The `hilo` command line: the typer app, its commands (one module each, imported here) and the one place
+where errors become exit codes. Heavy modules (CasADi, matplotlib) are imported inside the commands that
+need them, so that `hilo --help` stays fast.
+
+Exit codes: 0 done; 1 the run failed (a solver or a board; results are written and marked failed);
+2 the spec is wrong (nothing run or written); 3 internal error (a bug in hilo: one line, the traceback in a
+file); 130 interrupted by Ctrl-C (the finished steps are written).
+"""
+
+from __future__ import annotations
+
+import datetime
+import functools
+import os
+import sys
+import tempfile
+import traceback
+
+import typer
+
+from hilo_cli.cli import codegen, hil, linearize, run, schema, validate
+from hilo_cli.errors import EXIT_INTERNAL_ERROR, EXIT_INTERRUPTED, HiloError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
+                  help="hilo: a declarative problem compiler for optimal control and estimation. "
+                       "Write a spec (YAML or JSON); validate it, run it, read the results.")
+
+
+def report(err: HiloError) -> None:
+    """A user's error: one paragraph (one line per problem) on stderr."""
+    typer.echo(f"error: {err.format()}", err=True)
+
+
+def internal_error_report(err: BaseException) -> str:
+    """Writes the traceback of an unexpected exception to a file; returns the file's path."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = os.path.join(tempfile.gettempdir(), f"hilo-internal-error-{stamp}-{os.getpid()}.txt")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(f"hilo {' '.join(sys.argv[1:])}\n\n")
+        fh.write("".join(traceback.format_exception(err)))
+    return path
+
+
+def guarded(command):
+    """The one error handler of every command: a HiloError is printed and exits with its code, Ctrl-C before
+    the loop exits 130, anything else is an internal error (exit 3, traceback in a file)."""
+    @functools.wraps(command)
+    def run_command(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except HiloError as e:
+            report(e)
+            raise typer.Exit(e.exit_code) from None
+        except (typer.Exit, typer.Abort):
+            raise
+        except KeyboardInterrupt:
+            typer.echo("interrupted before the first step; nothing was written", err=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        except Exception as e:  # noqa: BLE001 - the boundary: a bug in hilo, reported as one line
+            where = internal_error_report(e)
+            first = (str(e).strip().splitlines() or [""])[0][:200]
+            typer.echo(f"internal error: {type(e).__name__}: {first}; details in {where} (please report it)",
+                       err=True)
+            raise typer.Exit(EXIT_INTERNAL_ERROR) from None
+    return run_command
+
+
+for module in (validate, run, linearize, codegen, hil):
+    app.command(module.NAME)(guarded(module.command))
+app.command("schema")(guarded(schema.schema_command))
+app.command("docs")(guarded(schema.docs_command))
+
+
+@app.callback(invoke_without_command=True)
+def _root(ctx: typer.Context,
+          version: bool = typer.Option(False, "--version", help="Print the version and exit.")) -> None:
+    if version:
+        from hilo_cli import __version__
+
+        typer.echo(f"hilo {__version__}")
+        raise typer.Exit(0)
+    if ctx.invoked_subcommand is None:
+        typer.echo(ctx.get_help())
+        raise typer.Exit(0)
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:  # Ctrl-C while typer parses the command line
+        typer.echo("interrupted before the first step; nothing was written", err=True)
+        sys.exit(EXIT_INTERRUPTED)

@@ -1,0 +1,24 @@
+"""What several commands share: the --set option and loading the problem of an lmpc spec."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from hilo_cli.errors import SpecError
+
+SetOption = typer.Option(None, "--set", metavar="KEY=VALUE",
+                         help="Override a spec value, e.g. --set controller.horizon=30 (repeatable).")
+
+
+def lmpc_problem(spec: Path, sets: list[str], command: str):
+    """The problem of a spec whose controller is linear MPC (what codegen and hil work on)."""
+    from hilo_cli.loop.problem import check_problem, load_problem
+
+    problem = load_problem(spec, sets)
+    if problem.spec.controller is None or problem.spec.controller.type != "lmpc":
+        raise SpecError(f"{command} needs an lmpc controller", problem.smap.locate(("controller",)),
+                        "controller", hint="write controller: {type: lmpc, ...}")
+    check_problem(problem)
+    return problem

@@ -1,0 +1,55 @@
+"""`hilo run SPEC`: the closed loop of a spec, its results written as one folder."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from hilo_cli.cli.common import SetOption
+from hilo_cli.errors import EXIT_INTERRUPTED, EXIT_RUN_FAILED
+
+NAME = "run"
+
+
+def command(spec: Path = typer.Argument(..., help="The spec file."),
+            out: Optional[Path] = typer.Option(None, "--out", help="Results folder. Default: results/<name>/."),
+            set_: Optional[List[str]] = SetOption,
+            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary line."),
+            plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png.")) -> None:
+    """Run the closed loop of a spec.
+
+    Writes trajectory.csv, summary.json and plots/*.png to results/<name>/ (or --out)."""
+    from hilo_cli.loop.closed_loop import run_closed_loop
+    from hilo_cli.loop.problem import load_problem
+    from hilo_cli.output.results import write_results
+
+    problem = load_problem(spec, set_ or [])
+
+    out_dir = out if out is not None else Path("results") / problem.spec.name
+    steps = problem.spec.simulation.steps
+    show = not quiet and sys.stderr.isatty()
+    if show:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TimeRemainingColumn(), transient=True) as bar:
+            task = bar.add_task(problem.spec.name, total=steps)
+            res = run_closed_loop(problem, on_step=lambda k, info: bar.advance(task))
+    else:
+        res = run_closed_loop(problem)
+    summ = write_results(problem, res, out_dir, plots=plots)
+    if res.status == "interrupted":
+        typer.echo(f"interrupted: {res.message}; the finished steps are in {out_dir}", err=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if not res.success:
+        typer.echo(f"failed: {res.message or 'a solver step failed'}; results (marked failed) in {out_dir}",
+                   err=True)
+        raise typer.Exit(EXIT_RUN_FAILED)
+    if not quiet:
+        med = summ["solve_time_s"]["median"]
+        timing = f", median solve {med * 1e3:.2f} ms" if med is not None else ""
+        typer.echo(f"{problem.spec.name}: {res.steps} steps, closed-loop cost {summ['closed_loop_cost']:.6g}, "
+                   f"max violation {summ['max_constraint_violation']:.3g}{timing} -> {out_dir}")

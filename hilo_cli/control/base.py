@@ -1,0 +1,127 @@
+"""What every controller is: ``solve(x, t, z) -> (u, SolveInfo)``; and the registry of controller kinds
+that prepares, builds, checks and scores a spec's controller, so no code switches on the controller's type.
+
+A kind is a ControllerKind subclass registered under a spec's controller type ('lqr') or under type and
+solver ('lmpc.generated': a backend that replaces the type's default for that solver), as the class or as
+"module:Class" (imported on first use, so a spec loads only the controller it names). It offers
+
+    prepare(spec, smap, model, files)       while the spec is loaded: the controller's model and objective
+    from_problem(problem) -> Controller     the controller of a loaded problem, ready to solve
+    check(problem)                          raises every SpecError that from_problem would, and builds
+                                            nothing it need not (nothing is compiled)
+    stage_costs(problem, res) -> array      its own stage cost along a closed loop, per step
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+
+@dataclass
+class SolveInfo:
+    success: bool
+    status: str
+    iterations: int
+    solve_time: float  # seconds, wall clock around the solver call alone (no Python around it)
+    cost: float
+    dt: float | None = None  # the interval the plant should run for, when the controller chose it
+    extra: dict = field(default_factory=dict)  # controller-internal values to record (path variable, slacks)
+
+
+class Controller(Protocol):
+    def solve(self, x: np.ndarray, t: float = 0.0, z0: np.ndarray | None = None) -> tuple[np.ndarray, SolveInfo]:
+        ...
+
+
+class Problem(Protocol):
+    """What the controller kinds read of a loaded problem (loop.problem.Problem)."""
+
+    spec: Any
+    smap: Any
+    model: Any  # the plant's DynamicModel
+    controller_model: Any  # NMPC's model: the plant's, with a path variable if any
+    objective: Any  # NMPC's ControlObjective, else None
+    files: Any  # the DataFiles of the spec
+    sha256: str
+
+
+class ControllerKind:
+    """The defaults of a kind: no model or objective of its own, the check is to build the controller."""
+
+    @classmethod
+    def prepare(cls, spec, smap, model, files):
+        return model, None
+
+    @classmethod
+    def from_problem(cls, problem: Problem) -> Controller:
+        raise NotImplementedError
+
+    @classmethod
+    def check(cls, problem: Problem) -> None:
+        cls.from_problem(problem)
+
+    @classmethod
+    def stage_costs(cls, problem: Problem, res) -> np.ndarray:
+        raise NotImplementedError
+
+
+_KINDS: dict[str, type | str] = {
+    "nmpc": "hilo_cli.control.nmpc:NMPC",
+    "lmpc": "hilo_cli.control.lmpc:LinearMPC",
+    "lmpc.generated": "hilo_cli.control.generated:GeneratedMPC",
+    "lqr": "hilo_cli.control.lqr:LQRController",
+    "pid": "hilo_cli.control.pid:PIDController",
+}
+
+
+def register(name: str, kind: type | str) -> None:
+    """Adds the kind of controller spec ``name`` ('type' or 'type.solver'): a class or "module:Class"."""
+    if name in _KINDS:
+        raise ValueError(f"a controller kind '{name}' is registered already")
+    _KINDS[name] = kind
+
+
+def _kind(name: str) -> type:
+    kind = _KINDS[name]
+    if isinstance(kind, str):
+        module, _, attr = kind.partition(":")
+        kind = _KINDS[name] = getattr(importlib.import_module(module), attr)
+    return kind
+
+
+def kind_of(ctrl) -> type:
+    """The registered kind of a controller spec: its type with its solver's name if such a backend is
+    registered, else its type."""
+    solver = getattr(getattr(ctrl, "solver", None), "name", None)
+    key = f"{ctrl.type}.{solver}"
+    return _kind(key if key in _KINDS else ctrl.type)
+
+
+def build_controller(problem: Problem) -> Controller | None:
+    c = problem.spec.controller
+    return None if c is None else kind_of(c).from_problem(problem)
+
+
+def check_controller(problem: Problem) -> None:
+    c = problem.spec.controller
+    if c is not None:
+        kind_of(c).check(problem)
+
+
+def solver_message(err: Exception) -> str:
+    """The line of a CasADi exception that says what went wrong (its last), at most 300 characters."""
+    lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+    return lines[-1][:300] if lines else type(err).__name__
+
+
+def stage_costs(problem: Problem, res) -> np.ndarray:
+    """The controller's own stage cost along the closed loop ``res`` (a loop.closed_loop.LoopResult), per
+    step; zeros without a controller."""
+    c = problem.spec.controller
+    if c is None or res.steps == 0:
+        return np.zeros(res.steps)
+    return kind_of(c).stage_costs(problem, res)

@@ -1,0 +1,75 @@
+"""One compiled C function per sample: the whole solver call (CasADi's sqpmethod with qrqp) generated as C,
+compiled with the system compiler (embedded/toolchain.py: cached by source, compiler, flags and target), and
+called through a buffer so that a step costs no Python marshalling. It also returns the KKT residuals, from
+which success is judged."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from hilo_cli.embedded.toolchain import compile_library
+from hilo_cli.ocp.transcription import Transcription
+
+BIG = 1e20  # infinite bounds in the residual computation
+FLAGS = ("-O3", "-march=native")
+
+
+def kkt_residuals(tr: Transcription) -> ca.Function:
+    """(w, p, lam_x, lam_g) -> (stationarity, constraint violation, bound violation), all in the inf-norm."""
+    nlp = tr.nlp
+    x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
+    lam_x, lam_g = ca.MX.sym("lam_x", x.shape[0]), ca.MX.sym("lam_g", g.shape[0])
+    grad = ca.gradient(f, x) + ca.mtimes(ca.jacobian(g, x).T, lam_g) + lam_x
+    lbg, ubg = np.clip(tr.lbg, -BIG, BIG), np.clip(tr.ubg, -BIG, BIG)
+    lbw, ubw = np.clip(tr.lbw, -BIG, BIG), np.clip(tr.ubw, -BIG, BIG)
+    viol_g = ca.vertcat(lbg - g, g - ubg, 0)
+    viol_x = ca.vertcat(lbw - x, x - ubw, 0)
+    return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x)])
+
+
+def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: bool = False):
+    nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
+    w0, lw0, lg0, P = (ca.MX.sym(n, k) for n, k in (("w0", nw), ("lw0", nw), ("lg0", ng), ("p", npar)))
+    sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=P, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    du, pr, prx = kkt_residuals(tr)(sol["x"], P, sol["lam_x"], sol["lam_g"])
+    step = ca.Function("hilo_step", [w0, lw0, lg0, P], [sol["x"], sol["lam_x"], sol["lam_g"], sol["f"], du, pr,
+                                                         prx])
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("hilo_step.c", {"with_header": False})
+        cg.add(step)
+        cg.generate(tmp + os.sep)
+        source = Path(tmp, "hilo_step.c").read_text()
+    lib = compile_library({"hilo_step.c": source}, "hilo_step.c", "hilo_step.so", FLAGS)
+    fn = ca.external("hilo_step", str(lib))
+    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1, 1), max(100 * tol, 1e-6), real_time)
+
+
+class BufferedStep:
+    """Calls a compiled function through CasADi's buffer interface (no per-call conversion of arguments)."""
+
+    def __init__(self, fn: ca.Function, in_sizes, out_sizes, accept: float, real_time: bool):
+        self.fn = fn
+        self.args = [np.zeros(n) for n in in_sizes]
+        self.res = [np.zeros(n) for n in out_sizes]
+        self.buf, self.trigger = fn.buffer()
+        for i, a in enumerate(self.args):
+            self.buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self.buf.set_res(i, memoryview(r))
+        self.accept, self.real_time = accept, real_time
+
+    def run(self):
+        """Call with the inputs already in ``args``; the results are views of ``res`` (valid until the next
+        call)."""
+        self.trigger()
+        w, lw, lg, f, du, pr, prx = self.res
+        # a converged step meets the KKT conditions; a real-time iteration (not converged by design) must
+        # at least respect the bounds, which its QP keeps when it is solved
+        ok = bool(prx[0] <= self.accept and (self.real_time or (du[0] <= self.accept and pr[0] <= self.accept))
+                  and np.isfinite(f[0]))
+        return w, lw, lg, float(f[0]), ok, (1 if self.real_time else -1)

@@ -1,0 +1,59 @@
+"""Linear MPC solved by the generated C code (the spec's codegen section, compiled and called through
+ctypes) in the host's closed loop: the code a board runs, as the lmpc solver 'generated'."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hilo_cli.control.base import ControllerKind, Problem, SolveInfo
+from hilo_cli.control.condensing import condense_linear_mpc
+from hilo_cli.control.linear_design import quadratic_stage_costs
+from hilo_cli.control.lmpc import linear_mpc_data
+from hilo_cli.embedded.binding import STATUS, load_generated
+from hilo_cli.embedded.codegen import Settings, context, solver_name, source_text
+
+
+class GeneratedMPC(ControllerKind):
+    def __init__(self, problem: Problem):
+        self.data = linear_mpc_data(problem)
+        self.xr, self.ur = self.data.xr, self.data.ur
+        self.qp = condense_linear_mpc(self.data)
+        self.settings = Settings.from_spec(problem.spec.codegen)
+        self.solver = load_generated(self.qp, solver_name(problem.spec), self.settings,
+                                     source_text(problem.spec.name, problem.sha256))
+        self.solver.init()
+        self.nu = problem.model.nu
+        self.last_U = np.zeros(self.qp.H.shape[0])
+        self.last_x = np.zeros(self.qp.F.shape[1])
+
+    @classmethod
+    def from_problem(cls, problem: Problem) -> "GeneratedMPC":
+        return cls(problem)
+
+    @classmethod
+    def check(cls, problem: Problem) -> None:
+        """The generation-time data of the solver, without rendering or compiling anything."""
+        qp = condense_linear_mpc(linear_mpc_data(problem))
+        context(qp, solver_name(problem.spec), "", Settings.from_spec(problem.spec.codegen))
+
+    @classmethod
+    def stage_costs(cls, problem: Problem, res) -> np.ndarray:
+        return quadratic_stage_costs(problem, res)
+
+    def solve(self, x: np.ndarray, t: float = 0.0, z0=None) -> tuple[np.ndarray, SolveInfo]:
+        dx = np.asarray(x, float) - self.xr
+        start = time.perf_counter()
+        U, status, iters = self.solver.solve(dx)
+        elapsed = time.perf_counter() - start
+        self.last_U, self.last_x = U, dx
+        u = U[:self.nu] + self.ur
+        return u, SolveInfo(status == 0, STATUS.get(status, f"status {status}"), iters, elapsed,
+                            self.qp.cost(U, dx))
+
+    def predicted_inputs(self) -> np.ndarray:
+        return self.last_U.reshape(-1, self.nu) + self.ur
+
+    def predicted_states(self) -> np.ndarray:
+        return self.qp.states(self.last_U, self.last_x) + self.xr

@@ -1,0 +1,203 @@
+"""Runner side of NMPC: the NLP of ocp.py solved each sample by IPOPT, fatrop or CasADi's SQP method,
+warm started from the previous solution shifted by one stage, optionally as one compiled C function."""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from hilo_cli.control.base import ControllerKind, Problem, SolveInfo, solver_message
+from hilo_cli.control.compiled_nmpc import compile_step, kkt_residuals
+from hilo_cli.control.nlp_options import solver_options
+from hilo_cli.errors import SpecError
+from hilo_cli.load.data_files import DataFiles
+from hilo_cli.load.source_map import SourceMap
+from hilo_cli.model.dynamic_model import DynamicModel
+from hilo_cli.ocp.objective import ControlObjective, build_objective
+from hilo_cli.ocp.path_following import augment
+from hilo_cli.ocp.transcription import Transcription
+
+
+class NMPC(ControllerKind):
+    """solve(x, t) -> (u, SolveInfo) for the plant's x; a path variable, if any, is kept here.
+
+    With IPOPT the first solve (and any without a previous solution) is a cold start with IPOPT's own
+    initialization; later solves start from the shifted previous solution with IPOPT's warm-start options
+    (a small barrier parameter, the point kept inside its bounds): two solver instances, since IPOPT's options
+    are fixed when it is created. Applying the warm-start options to a cold start made IPOPT fail or crawl
+    on long horizons."""
+
+    def __init__(self, model: DynamicModel, objective: ControlObjective, ctrl, plant_nx: int | None = None,
+                 plant_nu: int | None = None, compile_step_function: bool = True):
+        self.model, self.ctrl = model, ctrl
+        self.plant_nx = model.nx if plant_nx is None else plant_nx
+        self.plant_nu = model.nu if plant_nu is None else plant_nu
+        # x_0 as a parameter makes the SQP's QPs smaller; IPOPT and fatrop (structure detection) keep the variable
+        self.tr = tr = Transcription(model, objective, ctrl, fix_x0=ctrl.solver.name == "sqpmethod")
+        self.warm_start = ctrl.warm_start
+        self._w_shift, self._g_shift = tr.w.shift_map(), tr.g.shift_map()
+        name, cold = solver_options(ctrl, tr, warm=False)
+        _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start)
+        self.solver_name = name
+        self.cold_solver = ca.nlpsol("nmpc", name, tr.nlp, cold)
+        self.solver = self.cold_solver if warm == cold else ca.nlpsol("nmpc_warm", name, tr.nlp, warm)
+        self._compiled = None
+        self._kkt = kkt_residuals(tr) if name == "sqpmethod" else None
+        if ctrl.solver.compile and compile_step_function:
+            self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration)
+        self.prev = None
+        self.last_solution = None
+        self.internal = model.x0[self.plant_nx:].copy()  # the path variable's current value
+
+    @classmethod
+    def prepare(cls, spec, smap: SourceMap, model: DynamicModel, files: DataFiles):
+        """NMPC's model (the plant's, with the path variable of path following) and its objective."""
+        ctrl = spec.controller
+        if ctrl.free_dt is not None and model.time == "discrete":
+            raise SpecError("free_dt needs a continuous-time model (a discrete model has its own step)",
+                            smap.locate(("controller", "free_dt")), "controller.free_dt")
+        if ctrl.transcription == "single_shooting":
+            where = smap.locate(("controller", "transcription"))
+            if model.nz:
+                raise SpecError("single shooting needs a model without algebraic variables", where,
+                                "controller.transcription", hint="use multiple_shooting for DAEs")
+            if model.time == "continuous" and model.discretization.method == "collocation":
+                raise SpecError("single shooting needs an explicit discretization (collocation states are "
+                                "variables)", where, "controller.transcription",
+                                hint="set model.discretization.method to rk4")
+        extra = clamp = None
+        if ctrl.path is not None:
+            model, extra, clamp = augment(model, ctrl.path, smap)
+        return model, build_objective(ctrl, model, smap, files, extra, clamp)
+
+    @classmethod
+    def from_problem(cls, problem: Problem, compile_step_function: bool = True) -> "NMPC":
+        m, ctrl = problem.model, problem.spec.controller
+        try:
+            return cls(problem.controller_model, problem.objective, ctrl, m.nx, m.nu, compile_step_function)
+        except RuntimeError as e:  # CasADi refuses an option it does not know, or one of the wrong type
+            raise SpecError(f"{ctrl.solver.name} refused its options: {solver_message(e)}",
+                            problem.smap.locate(("controller", "solver", "options")), "controller.solver.options",
+                            hint=f"see the options of CasADi's '{ctrl.solver.name}' plugin") from None
+
+    @classmethod
+    def check(cls, problem: Problem) -> None:
+        """The transcription and the solver instances, as a run sets them up, without compiling anything."""
+        cls.from_problem(problem, compile_step_function=False)
+
+    @classmethod
+    def stage_costs(cls, problem: Problem, res) -> np.ndarray:
+        """The stage cost l along the closed loop (the path variable and its speed are the controller's own)."""
+        cm, m, n = problem.controller_model, problem.model, res.steps
+        X, U = res.X[:-1], res.U
+        if cm.nx > m.nx:
+            X = np.column_stack([X] + [res.extra[name][:n] for name in cm.states[m.nx:]])
+            U = np.column_stack([U] + [res.extra[name][:n] for name in cm.inputs[m.nu:]])
+        l = problem.objective.stage
+        return np.array([float(l(res.t[k], X[k], res.Z[k], U[k], cm.p_values, res.dt[k])) for k in range(n)])
+
+    def _guess(self, xc: np.ndarray, z0: np.ndarray):
+        if self.prev is not None and self.warm_start:
+            w, lw, lg = self.prev
+            w0 = w[self._w_shift]
+            if not self.tr.fix_x0:
+                w0[self.tr.x_idx[0]] = xc
+            return w0, lw[self._w_shift], lg[self._g_shift]
+        n, ng = len(self.tr.w.labels), len(self.tr.g.labels)
+        return self.tr.initial_guess(xc, z0), np.zeros(n), np.zeros(ng)
+
+    def _solve_compiled(self, xc: np.ndarray, t: float, z0: np.ndarray):
+        """The warm start is shifted straight from the last result into the compiled function's inputs."""
+        cs, m = self._compiled, self.model
+        w0, lw0, lg0, p = cs.args
+        if self.prev is not None and self.warm_start:
+            np.take(cs.res[0], self._w_shift, out=w0)
+            np.take(cs.res[1], self._w_shift, out=lw0)
+            np.take(cs.res[2], self._g_shift, out=lg0)
+            if not self.tr.fix_x0:
+                w0[self.tr.x_idx[0]] = xc
+        else:
+            w0[:] = self.tr.initial_guess(xc, z0)
+            lw0[:] = 0.0
+            lg0[:] = 0.0
+        nx = len(xc)
+        p[:nx] = xc
+        p[nx:-1] = m.p_values
+        p[-1] = t
+        w, lw, lg, f, ok, iters = cs.run()
+        rti = self.ctrl.solver.real_time_iteration
+        status = ("Real_Time_Iteration" if rti else "Solve_Succeeded") if ok else \
+            ("Bounds_Violated" if rti else "KKT_Tolerance_Not_Met")
+        return w, lw, lg, f, ok, status, iters
+
+    def _solve_nlp(self, xc: np.ndarray, t: float, z0: np.ndarray):
+        tr, m = self.tr, self.model
+        p = np.concatenate([xc, m.p_values, [t]])
+        w0, lw0, lg0 = self._guess(xc, z0)
+        solver = self.solver if self.prev is not None else self.cold_solver
+        try:
+            sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+            w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
+            f = float(sol["f"])
+        except RuntimeError as e:  # CasADi raises for evaluation errors (NaN, failed integrators)
+            w, lw, lg, f = w0, lw0, lg0, float("nan")
+            stats = {"success": False, "return_status": "solver error: " + solver_message(e)}
+        else:
+            try:
+                stats = solver.stats()
+            except RuntimeError:  # seen with sqpmethod: a solve that ends without a status string
+                stats = {"success": False, "return_status": "no status from the solver"}
+        ok = bool(stats.get("success", False))
+        status, iters = str(stats.get("return_status", "unknown")), int(stats.get("iter_count", -1))
+        if not ok and self._kkt is not None and status in ("Search_Direction_Becomes_Too_Small",
+                                                           "no status from the solver"):
+            # the SQP stalls on a tiny step; judge the point by the KKT conditions themselves
+            du, pr, prx = (float(v) for v in self._kkt(w, p, lw, lg))
+            if max(du, pr, prx) <= max(100 * self.ctrl.solver.tol, 1e-6):
+                ok, status = True, "Solve_Succeeded (KKT check)"
+        if self.ctrl.solver.real_time_iteration:
+            inside = bool(np.all(w >= tr.lbw - 1e-6) and np.all(w <= tr.ubw + 1e-6))
+            ok = (status.startswith("Solve_Succeeded") or status == "Maximum_Iterations_Exceeded") and inside
+            status = "Real_Time_Iteration" if ok else status
+        return w, lw, lg, f, ok, status, iters
+
+    def solve(self, x: np.ndarray, t: float = 0.0, z0: np.ndarray | None = None) -> tuple[np.ndarray, SolveInfo]:
+        """One sample; solve_time covers the warm-start shift, the solver call and its status check."""
+        m, tr = self.model, self.tr
+        z0 = m.z0 if z0 is None else z0
+        xc = np.concatenate([x, self.internal]) if len(self.internal) else np.asarray(x, dtype=float)
+        self._x0, self._t0 = xc, t
+        start = time.perf_counter()
+        run = self._solve_compiled if self._compiled is not None else self._solve_nlp
+        w, lw, lg, f, ok, status, iters = run(xc, t, z0)
+        elapsed = time.perf_counter() - start
+        self.prev = (w, lw, lg)
+        self.last_solution = w
+        u_full = w[tr.u_idx[0]]
+        extra = {}
+        if self.plant_nx < m.nx:
+            x1 = self.predicted_states()[1]
+            self.internal = x1[self.plant_nx:]
+            extra.update({n: float(v) for n, v in zip(m.states[self.plant_nx:], xc[self.plant_nx:])})
+            extra.update({n: float(v) for n, v in zip(m.inputs[self.plant_nu:], u_full[self.plant_nu:])})
+        if tr.slack_idx:
+            extra["max_slack"] = float(max(np.max(w[i], initial=0.0) for i in tr.slack_idx))
+        dt = float(w[tr.dt_idx[0]]) if len(tr.dt_idx) else None
+        if dt is not None:
+            extra["horizon_time"] = float(np.sum(w[tr.dt_idx]))
+        return u_full[:self.plant_nu], SolveInfo(ok, status, iters, elapsed, f, dt, extra)
+
+    def predicted_states(self) -> np.ndarray:
+        """The states x_0..x_N of the last solution, (N + 1) x nx."""
+        if self.tr.single:
+            p = np.concatenate([self._x0, self.model.p_values, [self._t0]])
+            return np.array(self.tr.states(self.last_solution, p)).T
+        X = self.last_solution[self.tr.x_idx]
+        return np.vstack([self._x0, X]) if self.tr.fix_x0 else X
+
+    def predicted_inputs(self) -> np.ndarray:
+        """The inputs over the horizon (held after the control horizon), N x nu."""
+        u = self.last_solution[self.tr.u_idx]
+        return np.vstack([u, np.repeat(u[-1:], self.tr.N - self.tr.Nc, axis=0)])

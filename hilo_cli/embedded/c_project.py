@@ -1,0 +1,37 @@
+"""Writer: the folder `hilo codegen` emits. The solver (<name>.h/.c), the serial protocol
+(<name>_link.h/.c), a host board on standard input/output, a bare-metal Cortex-M4F firmware for the MPS2
+AN386 board (startup code, linker script, main), an Arduino sketch with copies of the same sources, a
+Makefile and a CMakeLists.txt. Everything is rendered from templates/ with StrictUndefined and is
+deterministic."""
+
+from __future__ import annotations
+
+from hilo_cli.embedded.codegen import Settings, context, environment, render_solver
+
+
+def ram_estimate(ctx: dict) -> int:
+    """Static and stack bytes of the solver, roughly: the factor, the working set's columns of G and a few
+    vectors for the active-set method (lateral car, float: 4,988 static + the stack), a few vectors for fgm."""
+    size = 4 if ctx["real"] == "float" else 8
+    nv, nr = ctx["nv"], ctx["nv"] + ctx["m"]
+    return size * (nv * nv + nr * nv + 8 * nv + 2 * nr) + nr if "nr" in ctx else size * (6 * nv + 6 * ctx["m"])
+
+
+def render_project(qp, name: str, source: str, settings: Settings) -> dict[str, str]:
+    """Every file of the project by its path in the folder."""
+    ctx = context(qp, name, source, settings)
+    ctx["ram_estimate"] = ram_estimate(ctx)
+    env = environment()
+    solver = render_solver(env, ctx)
+    solver[f"{name}_link.h"] = env.get_template("hilo_link.h.j2").render(**ctx)
+    solver[f"{name}_link.c"] = env.get_template("hilo_link.c.j2").render(**ctx)
+    files = dict(solver)
+    files["host_board.c"] = env.get_template("host_board.c.j2").render(**ctx)
+    files["Makefile"] = env.get_template("Makefile.j2").render(**ctx)
+    files["CMakeLists.txt"] = env.get_template("CMakeLists.txt.j2").render(**ctx)
+    for f in ("startup.c", "main.c", "mps2_an386.ld"):
+        files[f"firmware/{f}"] = env.get_template(f"firmware/{f}.j2").render(**ctx)
+    files[f"arduino/{name}/{name}.ino"] = env.get_template("arduino/sketch.ino.j2").render(**ctx)
+    for f, text in solver.items():
+        files[f"arduino/{name}/{f}"] = text
+    return files

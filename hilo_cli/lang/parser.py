@@ -1,0 +1,216 @@
+"""The equation language: a tokenizer and a recursive-descent parser from strings to a small AST.
+
+Nothing here evaluates anything (translate.py turns the AST into CasADi expressions) or knows which names
+exist (functions.py, translate.py check them).
+
+Grammar (lowest precedence first)::
+
+    program    := statement ((NEWLINE | ';') statement)*
+    statement  := expr ['=' expr]
+    comparison := sum (('<=' | '>=' | '<' | '>' | '==') sum)*
+    sum        := product (('+' | '-') product)*
+    product    := unary (('*' | '/') unary)*
+    unary      := ('-' | '+') unary | power
+    power      := postfix (('^' | '**') unary)?          (right-associative; -x^2 is -(x^2))
+    postfix    := atom ('(' args ')')*
+    atom       := NUMBER | NAME | '(' expr ')'
+"""
+
+from __future__ import annotations
+
+import re
+
+from hilo_cli.errors import ParseError
+from hilo_cli.lang.nodes import Binary, Call, Compare, Name, Node, Num, Statement, Unary
+from hilo_cli.lang.tokenizer import Token, tokenize
+
+
+class _Parser:
+    def __init__(self, text: str):
+        self.text = text
+        self.tokens = tokenize(text)
+        self.i = 0
+
+    @property
+    def tok(self) -> Token:
+        return self.tokens[self.i]
+
+    def next(self) -> Token:
+        t = self.tokens[self.i]
+        self.i += 1
+        return t
+
+    def accept(self, op: str) -> Token | None:
+        if self.tok.kind == "OP" and self.tok.text == op:
+            return self.next()
+        return None
+
+    def expect(self, op: str, what: str) -> Token:
+        t = self.accept(op)
+        if t is None:
+            raise ParseError(f"expected '{op}' {what}, found {self.describe(self.tok)}", self.tok.offset)
+        return t
+
+    @staticmethod
+    def describe(t: Token) -> str:
+        if t.kind == "END":
+            return "the end of the expression"
+        if t.kind == "NEWLINE":
+            return "the end of the line"
+        return f"'{t.text}'"
+
+    def at_statement_end(self) -> bool:
+        return self.tok.kind in ("NEWLINE", "END")
+
+    # expressions
+    def expr(self) -> Node:
+        return self.comparison()
+
+    def comparison(self) -> Node:
+        first = self.sum()
+        ops, operands = [], [first]
+        while self.tok.kind == "OP" and self.tok.text in ("<=", ">=", "<", ">", "=="):
+            ops.append(self.next().text)
+            operands.append(self.sum())
+        if not ops:
+            return first
+        return Compare(first.offset, ops, operands)
+
+    def sum(self) -> Node:
+        node = self.product()
+        while self.tok.kind == "OP" and self.tok.text in "+-":
+            op = self.next().text
+            node = Binary(node.offset, op, node, self.product())
+        return node
+
+    def product(self) -> Node:
+        node = self.unary()
+        while self.tok.kind == "OP" and self.tok.text in "*/":
+            op = self.next().text
+            node = Binary(node.offset, op, node, self.unary())
+        return node
+
+    def unary(self) -> Node:
+        if self.tok.kind == "OP" and self.tok.text in "+-":
+            t = self.next()
+            return Unary(t.offset, t.text, self.unary())
+        return self.power()
+
+    def power(self) -> Node:
+        base = self.postfix()
+        if self.accept("^"):
+            return Binary(base.offset, "^", base, self.unary())
+        return base
+
+    def postfix(self) -> Node:
+        node = self.atom()
+        while self.tok.kind == "OP" and self.tok.text == "(":
+            if not isinstance(node, Name):
+                raise ParseError("only a function or a variable name can be followed by '('",
+                                 self.tok.offset, hint="write a multiplication explicitly, e.g. (a)*(b)")
+            self.next()
+            args = []
+            if not self.accept(")"):
+                while True:
+                    args.append(self.expr())
+                    if self.accept(")"):
+                        break
+                    if not self.accept(","):
+                        raise ParseError(f"expected ',' or ')' in the call of '{node.name}', found "
+                                         f"{self.describe(self.tok)}", self.tok.offset)
+            node = Call(node.offset, node.name, args)
+        return node
+
+    def atom(self) -> Node:
+        t = self.tok
+        if t.kind == "NUM":
+            self.next()
+            return Num(t.offset, t.value)
+        if t.kind == "NAME":
+            self.next()
+            return Name(t.offset, t.text)
+        if t.kind == "OP" and t.text == "(":
+            self.next()
+            inner = self.expr()
+            if not self.accept(")"):
+                raise ParseError(f"expected ')' to close the '(' at column {t.offset + 1}, found "
+                                 f"{self.describe(self.tok)}", self.tok.offset)
+            return inner
+        if t.kind in ("END", "NEWLINE"):
+            raise ParseError("the expression ends too early: a value is missing", t.offset)
+        raise ParseError(f"expected a number, a name or '(', found '{t.text}'", t.offset)
+
+    def finish(self) -> None:
+        if not self.at_statement_end():
+            t = self.tok
+            raise ParseError(f"unexpected {self.describe(t)} after a complete expression", t.offset,
+                             hint="an operator may be missing")
+
+
+def parse_expression(text: str) -> Node:
+    """Parse one expression (a cost, a constraint, a reference, an output)."""
+    p = _Parser(text)
+    while p.tok.kind == "NEWLINE":
+        p.next()
+    if p.tok.kind == "END":
+        raise ParseError("the expression is empty", 0)
+    node = p.expr()
+    while p.tok.kind == "NEWLINE":
+        p.next()
+        if p.tok.kind != "END":
+            raise ParseError("only one expression is expected here", p.tok.offset)
+    p.finish()
+    if p.tok.kind != "END":
+        raise ParseError("only one expression is expected here", p.tok.offset)
+    return node
+
+
+_DERIV = re.compile(r"^d([A-Za-z_][A-Za-z0-9_]*)$")
+
+
+def _classify(lhs: Node, rhs: Node, offset: int) -> Statement:
+    if isinstance(lhs, Binary) and lhs.op == "/" and isinstance(lhs.left, Name) \
+            and isinstance(lhs.right, Name) and lhs.right.name == "dt":
+        m = _DERIV.match(lhs.left.name)
+        if m:
+            return Statement("ode", m.group(1), rhs, offset, lhs.left.offset + 1)
+    if isinstance(lhs, Call) and len(lhs.args) == 1:
+        a = lhs.args[0]
+        if isinstance(a, Binary) and a.op == "+" and isinstance(a.left, Name) and a.left.name == "k" \
+                and isinstance(a.right, Num) and a.right.value == 1:
+            return Statement("update", lhs.func, rhs, offset, lhs.offset)
+        if isinstance(a, Name) and a.name in ("t", "k"):
+            return Statement("def", lhs.func, rhs, offset, lhs.offset)
+    if isinstance(lhs, Name):
+        return Statement("def", lhs.name, rhs, offset, lhs.offset)
+    if isinstance(lhs, Num) and lhs.value == 0:
+        return Statement("alg", None, rhs, offset, lhs.offset)
+    raise ParseError("the left side must be 'dx/dt', 'x(k+1)', '0' or a name", lhs.offset,
+                     hint="write e.g. 'dv/dt = a', 'x(k+1) = x + u', '0 = z - x^2' or 'beta = ...'")
+
+
+def parse_program(text: str) -> list[Statement]:
+    """Parse an equations block: one statement per line (or separated by ';'), '#' starts a comment."""
+    p = _Parser(text)
+    out: list[Statement] = []
+    while True:
+        while p.tok.kind == "NEWLINE":
+            p.next()
+        if p.tok.kind == "END":
+            return out
+        start = p.tok.offset
+        lhs = p.expr()
+        if isinstance(lhs, Compare):
+            raise ParseError("a comparison is not an equation; constraints belong under 'constraints'",
+                             lhs.offset)
+        if not p.accept("="):
+            if p.at_statement_end():
+                raise ParseError("an equation needs '='", p.tok.offset, hint="write e.g. 'dv/dt = a'")
+            p.finish()
+        rhs = p.expr()
+        if isinstance(rhs, Compare):
+            raise ParseError("a comparison is not an equation", rhs.offset)
+        if p.tok.kind == "OP" and p.tok.text == "=":
+            raise ParseError("only one '=' per equation", p.tok.offset)
+        p.finish()
+        out.append(_classify(lhs, rhs, start))

@@ -1,0 +1,177 @@
+"""Runner: the closed loop of a problem's controller and its simulated plant."""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from hilo_cli.control.base import SolveInfo, build_controller
+from hilo_cli.loop.problem import Problem
+from hilo_cli.model.plant import Plant
+from hilo_cli.ocp.constraints import DT
+
+
+@dataclass
+class LoopResult:
+    t: np.ndarray  # completed steps + 1
+    X: np.ndarray  # (steps + 1) x nx
+    U: np.ndarray  # steps x nu
+    Y: np.ndarray  # (steps + 1) x ny, declared outputs
+    Z: np.ndarray  # (steps + 1) x nz
+    refs: dict  # column name -> values at t[:-1]
+    dt: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the interval of each step
+    extra: dict = field(default_factory=dict)  # controller values per step (path variable, slack, PID error)
+    infos: list = field(default_factory=list)  # SolveInfo per step (empty without a controller)
+    steps_requested: int = 0
+    status: str = "completed"  # completed | interrupted | solver_failure | simulation_failure
+    message: str = ""
+    setup_time: float = 0.0
+
+    @property
+    def steps(self) -> int:
+        return len(self.U)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "completed" and all(i.success for i in self.infos)
+
+
+def _reference_fn(problem: Problem):
+    """Columns ref_<var> for the NMPC's stage-cost references that depend only on time, parameters and
+    the path variable (recorded as the controller saw them: held at the path's end)."""
+    obj = problem.objective
+    if obj is None or not obj.references:
+        return [], None
+    m, plant = problem.controller_model, problem.model
+    theta = m.x[plant.nx:]
+    names, exprs = [], []
+    for name, e in obj.references.items():
+        if ca.depends_on(e, ca.vertcat(m.x[:plant.nx], m.u, m.z, DT)):
+            continue
+        names.append(f"ref_{name}")
+        exprs.append(e)
+    if not names:
+        return [], None
+    return names, ca.Function("refs", [m.t, theta, m.p], [ca.vertcat(*exprs)])
+
+
+class _StopRequest:
+    """Ctrl-C during a run finishes the step under way and then stops the loop: a solver is never cut off
+    midway (CasADi would report that as a solver failure) and no half-computed input is applied."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:  # a second Ctrl-C: stop at once
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+def run_closed_loop(problem: Problem, on_step: Callable[[int, SolveInfo | None], None] | None = None,
+                    controller=None) -> LoopResult:
+    with _StopRequest() as stop:
+        return _run(problem, on_step, controller, stop)
+
+
+class _Trace:
+    """What the loop records, step by step, and the LoopResult made of it."""
+
+    def __init__(self, x: np.ndarray, z: np.ndarray):
+        self.X, self.U, self.Y, self.Z, self.R, self.DT, self.infos = [x], [], [], [z], [], [], []
+        self.extra: dict[str, list] = {}
+
+    def add(self, k: int, info, u, y, ref, x, z, dt) -> None:
+        if info is not None:
+            for key, val in info.extra.items():
+                self.extra.setdefault(key, [np.nan] * k).append(val)
+        self.Y.append(y)
+        if ref is not None:
+            self.R.append(ref)
+        self.U.append(u)
+        self.X.append(x)
+        self.DT.append(dt)
+        self.Z.append(z)
+
+    def result(self, m, y_last, ref_names, **fields) -> LoopResult:
+        n = len(self.U)
+        X = np.array(self.X[:n + 1]).reshape(n + 1, m.nx)
+        Z = np.array(self.Z[:n + 1]).reshape(n + 1, m.nz)
+        Y = self.Y[:n] + [y_last]
+        refs = {}
+        if ref_names and self.R:
+            Rm = np.array(self.R[:n])
+            refs = {name: Rm[:, i] for i, name in enumerate(ref_names)}
+        fixed = all(d == m.dt for d in self.DT[:n])
+        times = np.arange(n + 1) * m.dt if fixed else np.concatenate([[0.0], np.cumsum(self.DT[:n])])
+        return LoopResult(t=times, X=X, U=np.array(self.U).reshape(n, m.nu),
+                          Y=np.array(Y).reshape(n + 1, len(m.outputs)), Z=Z, refs=refs, dt=np.array(self.DT[:n]),
+                          extra={k: np.array(v[:n]) for k, v in self.extra.items()}, infos=self.infos, **fields)
+
+
+def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResult:
+    spec, m = problem.spec, problem.model
+    sim = spec.simulation
+    t_setup = time.perf_counter()
+    plant = Plant(m, sim.integrator, sim.abstol, sim.reltol, problem.plant_p)
+    if controller is None:
+        controller = build_controller(problem)
+    setup = time.perf_counter() - t_setup
+    ref_names, ref_fn = _reference_fn(problem)
+    x = m.x0.copy()
+    u_idle = np.clip(np.zeros(m.nu), *m.bounds["u"])
+    z = plant.consistent_z(x, u_idle, 0.0) if m.nz else np.zeros(0)
+    trace = _Trace(x, z)
+    status, message = "completed", ""
+    t = 0.0
+    try:
+        for k in range(sim.steps):
+            info = None
+            if controller is not None:
+                u, info = controller.solve(x, t, z)
+                trace.infos.append(info)
+                if not info.success and sim.on_solver_failure == "stop":
+                    status = "solver_failure"
+                    message = f"the solver failed at step {k} (t = {t:g}): {info.status}"
+                    break
+            else:
+                u = u_idle
+            dt = m.dt if info is None or info.dt is None else info.dt
+            y = plant.output(x, u, t)
+            ref = None
+            if ref_fn is not None:
+                theta = [info.extra[n] for n in problem.controller_model.states[m.nx:]] if info else []
+                ref = np.array(ref_fn(t, theta, m.p_values)).ravel()
+            x = plant.step(x, u, t, dt)
+            trace.add(k, info, u, y, ref, x, plant.z.copy() if m.nz else np.zeros(0), dt)
+            t = t + dt if info is not None and info.dt is not None else (k + 1) * m.dt
+            if not np.all(np.isfinite(x)):
+                status, message = "simulation_failure", f"the plant state is not finite after step {k}"
+                break
+            if on_step is not None:
+                on_step(k, info)
+            if stop.requested:
+                raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"stopped by the user after {len(trace.U)} of {sim.steps} steps"
+    n = len(trace.U)
+    y_last = plant.output(np.array(trace.X[n]), trace.U[-1] if n else u_idle, t)
+    return trace.result(m, y_last, ref_names, steps_requested=sim.steps, status=status, message=message,
+                        setup_time=setup)

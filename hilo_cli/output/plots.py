@@ -1,0 +1,72 @@
+"""Writers: PNG plots of a closed loop (headless matplotlib): variables against references and bounds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hilo_cli.loop.closed_loop import LoopResult
+from hilo_cli.loop.problem import Problem
+
+
+def _axis_label(meta: dict, name: str) -> str:
+    info = meta.get(name, {})
+    label = info.get("label") or name
+    return f"{label} [{info['unit']}]" if info.get("unit") else label
+
+
+def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: str, path: Path, step: bool):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(names)
+    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n + 0.8), sharex=True, squeeze=False)
+    for i, name in enumerate(names):
+        ax = axes[i, 0]
+        y = series[:, i]
+        if step:
+            ax.step(t, y, where="post", label=name, color="C0")
+        else:
+            ax.plot(t, y, label=name, color="C0")
+        ref = res.refs.get(f"ref_{name}")
+        if ref is not None:
+            ax.plot(res.t[:len(ref)], ref, "--", color="C1", label="reference")
+        if bounds is not None:
+            lb, ub = bounds[0][i], bounds[1][i]
+            for b in (lb, ub):
+                if np.isfinite(b):
+                    ax.axhline(b, color="C3", linestyle=":", linewidth=1, label="bound")
+        ax.set_ylabel(_axis_label(problem.model.meta, name))
+        ax.grid(True, alpha=0.3)
+        handles, labels = ax.get_legend_handles_labels()
+        uniq = dict(zip(labels, handles))
+        if len(uniq) > 1:
+            ax.legend(uniq.values(), uniq.keys(), loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"{problem.spec.name}: {title}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_plots(problem: Problem, res: LoopResult, folder: Path) -> list[str]:
+    folder.mkdir(parents=True, exist_ok=True)
+    m = problem.model
+    written = []
+    groups = [("states", m.states, res.X, res.t, m.bounds["x"], False)]
+    if m.nz:
+        groups.append(("algebraic", m.algebraic, res.Z, res.t, m.bounds["z"], False))
+    if m.nu:
+        t_u = np.append(res.t[:-1], res.t[-1])
+        U = np.vstack([res.U, res.U[-1:]])  # the last input held to the end, for a step plot
+        groups.append(("inputs", m.inputs, U, t_u, m.bounds["u"], True))
+    if m.outputs:
+        groups.append(("outputs", m.outputs, res.Y, res.t, None, False))
+    for title, names, series, t, bounds, step in groups:
+        path = folder / f"{title}.png"
+        _figure(names, series, t, problem, res, bounds, title, path, step)
+        written.append(f"plots/{path.name}")
+    return written

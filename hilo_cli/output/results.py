@@ -1,0 +1,119 @@
+"""Writers: trajectory.csv, summary.json and plots of a closed loop, written atomically as one folder."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import platform
+import shutil
+import tempfile
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from hilo_cli import __version__
+from hilo_cli.loop.closed_loop import LoopResult
+from hilo_cli.loop.metrics import closed_loop_cost, constraint_violation
+from hilo_cli.loop.problem import Problem
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version(), "hilo": __version__}
+    for pkg in ("casadi", "numpy", "pydantic", "pyyaml", "matplotlib"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def _num(v: float):
+    """JSON has no NaN or infinity; write them as null."""
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def trajectory_csv(problem: Problem, res: LoopResult) -> str:
+    m = problem.model
+    extra = {k: v for k, v in res.extra.items() if len(v) == res.steps}
+    free_dt = bool(res.steps) and not np.allclose(res.dt, m.dt, rtol=0, atol=1e-15)
+    cols = ["t"] + m.states + m.algebraic + m.inputs + m.outputs + list(res.refs) + (["dt"] if free_dt else []) \
+        + list(extra)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for k in range(res.steps + 1):
+        last = k == res.steps  # no input is applied after the last state
+        u = res.U[k] if not last else np.full(m.nu, np.nan)
+        refs = [res.refs[c][k] if not last else np.nan for c in res.refs]
+        more = ([res.dt[k] if not last else np.nan] if free_dt else []) + \
+            [extra[c][k] if not last else np.nan for c in extra]
+        row = [res.t[k], *res.X[k], *res.Z[k], *u, *res.Y[k], *refs, *more]
+        w.writerow(["" if not np.isfinite(v) else repr(float(v)) for v in row])
+    return buf.getvalue()
+
+
+def summary(problem: Problem, res: LoopResult) -> dict:
+    times = np.array([i.solve_time for i in res.infos]) if res.infos else np.zeros(0)
+    m = problem.model
+    return {
+        "name": problem.spec.name,
+        "spec": str(problem.path),
+        "spec_sha256": problem.sha256,
+        "versions": _versions(),
+        "status": res.status,
+        "success": res.success,
+        "message": res.message,
+        "steps_requested": res.steps_requested,
+        "steps_completed": res.steps,
+        "solver_failures": sum(1 for i in res.infos if not i.success),
+        "closed_loop_cost": _num(closed_loop_cost(problem, res)),
+        "max_constraint_violation": _num(constraint_violation(problem, res)),
+        "setup_time_s": res.setup_time,
+        "solve_time_s": {
+            "median": _num(np.median(times)) if times.size else None,
+            "max": _num(times.max()) if times.size else None,
+            "total": _num(times.sum()) if times.size else None,
+        },
+        "final_state": {n: _num(v) for n, v in zip(m.states, res.X[-1])},
+        "controller": problem.spec.controller.type if problem.spec.controller else None,
+        "max_slack": _num(np.max(res.extra["max_slack"], initial=0.0)) if "max_slack" in res.extra else None,
+        "steps": [{"k": k, "t": _num(res.t[k]) if k < len(res.t) else None, "status": i.status, "success": i.success,
+                   "iterations": i.iterations, "solve_time_s": i.solve_time, "cost": _num(i.cost),
+                   **({"slack": _num(i.extra["max_slack"])} if "max_slack" in i.extra else {})}
+                  for k, i in enumerate(res.infos)],
+    }
+
+
+def write_results(problem: Problem, res: LoopResult, out_dir: Path, plots: bool = True, more=None) -> dict:
+    """Write everything into a temporary sibling folder, then swap it into place: a reader never sees a
+    half-written result, and earlier results stay until the new ones are complete. ``more(folder, summary)``
+    may write further files (hilo hil's comparison) into the folder before the swap."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    try:
+        (tmp / "trajectory.csv").write_text(trajectory_csv(problem, res), encoding="utf-8")
+        summ = summary(problem, res)
+        if plots and res.steps:
+            from hilo_cli.output.plots import write_plots
+
+            summ["plots"] = write_plots(problem, res, tmp / "plots")
+        if more is not None:
+            more(tmp, summ)
+        (tmp / "summary.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
+        old = None
+        if out_dir.exists():
+            old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
+            os.replace(out_dir, old)
+        os.replace(tmp, out_dir)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return summ
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,0 +1,130 @@
+"""Validating loaded data against the spec models, with pydantic's errors turned into located, friendly
+SpecErrors (one line per problem, every problem of the file at once)."""
+
+from __future__ import annotations
+
+import types
+import typing
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from hilo_cli import FORMAT_VERSION
+from hilo_cli.errors import Location, SpecError, SpecErrors, dotted, suggest
+from hilo_cli.load.source_map import SourceMap
+from hilo_cli.spec.control import CONTROLLER_TYPES
+from hilo_cli.spec.root import Spec
+
+_TYPE_WORDS = {
+    "float_type": "a number", "float_parsing": "a number", "int_type": "an integer", "int_parsing": "an integer",
+    "int_from_float": "an integer", "string_type": "a string", "bool_type": "true or false",
+    "dict_type": "a mapping (key: value)", "list_type": "a list", "model_type": "a mapping (key: value)",
+    "model_attributes_type": "a mapping (key: value)", "finite_number": "a finite number",
+}
+
+
+def _fields_at(model: type[BaseModel], loc: tuple, tag: str | None = None) -> list[str]:
+    """The field names allowed at ``loc`` inside ``model`` (for 'did you mean'); ``tag`` picks the member of
+    the controller union."""
+    cur: Any = model
+    for part in loc:
+        cur = _pick(cur, tag)
+        if isinstance(cur, type) and issubclass(cur, BaseModel):
+            if isinstance(part, str) and part in cur.model_fields:
+                cur = cur.model_fields[part].annotation
+                cur = _unwrap(cur)
+                continue
+            return []
+        args = getattr(cur, "__args__", ())
+        if args:  # dict[str, X] or list[X]
+            cur = _unwrap(args[-1])
+            continue
+        return []
+    cur = _pick(cur, tag)
+    if isinstance(cur, type) and issubclass(cur, BaseModel):
+        return list(cur.model_fields)
+    return []
+
+
+def _pick(tp: Any, tag: str | None) -> Any:
+    members = [a for a in typing.get_args(tp) if isinstance(a, type) and issubclass(a, BaseModel)]
+    if len(members) > 1:
+        for m in members:
+            lit = m.model_fields.get("type")
+            if lit is not None and tag in typing.get_args(lit.annotation):
+                return m
+    return tp
+
+
+def _unwrap(tp: Any) -> Any:
+    while True:
+        origin = typing.get_origin(tp)
+        if origin is typing.Annotated:
+            tp = typing.get_args(tp)[0]
+            continue
+        if origin in (typing.Union, types.UnionType):
+            inner = [a for a in typing.get_args(tp) if a is not type(None)]
+            if len(inner) == 1:
+                tp = inner[0]
+                continue
+        return tp
+
+
+def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+    if len(loc) > 1 and loc[0] == "controller" and loc[1] in CONTROLLER_TYPES:
+        loc = loc[:1] + loc[2:]  # pydantic names the union member; the user wrote no such key
+    typ = err["type"]
+    got = err.get("input")
+    if typ in ("union_tag_invalid", "union_tag_not_found"):
+        kinds = ", ".join(CONTROLLER_TYPES)
+        if typ == "union_tag_not_found":
+            return SpecError(f"missing the controller type; one of {kinds}", smap.locate(loc), dotted(loc),
+                             hint="add 'type: nmpc' (or lmpc, lqr, pid)")
+        bad = err.get("ctx", {}).get("tag")
+        return SpecError(f"unknown controller type '{bad}'; expected one of {kinds}",
+                         smap.locate(loc + ("type",)), dotted(loc + ("type",)),
+                         hint=suggest(str(bad), CONTROLLER_TYPES))
+    if typ == "extra_forbidden":
+        key = loc[-1]
+        allowed = _fields_at(Spec, loc[:-1], tag)
+        hint = suggest(str(key), allowed)
+        return SpecError(f"unknown key '{key}'", smap.locate(loc, key=True), dotted(loc),
+                         hint=hint or f"allowed here: {', '.join(allowed) or 'nothing'}")
+    if typ == "missing":
+        return SpecError(f"missing required key '{loc[-1]}'", smap.locate(loc[:-1]), dotted(loc[:-1]),
+                         hint=f"add '{loc[-1]}:' here")
+    if typ == "literal_error":
+        expected = err.get("ctx", {}).get("expected", "")
+        return SpecError(f"expected {expected}, got {got!r}", smap.locate(loc), dotted(loc))
+    if typ in _TYPE_WORDS:
+        shown = repr(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
+                                                                    else "a list")
+        return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), dotted(loc))
+    if typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "string_pattern_mismatch",
+               "string_too_long"):
+        return SpecError(f"{err['msg'].lower()}, got {got!r}", smap.locate(loc), dotted(loc))
+    msg = err["msg"]
+    for prefix in ("Value error, ", "Assertion failed, "):
+        msg = msg.removeprefix(prefix)
+    return SpecError(msg, smap.locate(loc), dotted(loc))
+
+
+def parse_spec(data: Any, smap: SourceMap) -> Spec:
+    """Validate loaded data against the spec models; all errors are SpecErrors with file:line:column."""
+    if not isinstance(data, dict):
+        raise SpecError("a spec is a mapping of sections (hilo, name, model, ...)", smap.locate(()),
+                        hint="start the file with 'hilo: 1'")
+    if "hilo" not in data:
+        raise SpecError("missing the format version", Location(smap.file, 1, 1), hint="start the file with 'hilo: 1'")
+    if data["hilo"] != FORMAT_VERSION or isinstance(data["hilo"], bool):
+        raise SpecError(f"unknown format version {data['hilo']!r}; this hilo reads version {FORMAT_VERSION}",
+                        smap.locate(("hilo",)), "hilo", hint="write 'hilo: 1'")
+    try:
+        return Spec.model_validate(data)
+    except ValidationError as e:
+        ctrl = data.get("controller")
+        tag = ctrl.get("type") if isinstance(ctrl, dict) else None
+        errors = [_one(err, smap, tag) for err in e.errors(include_url=False)]
+        errors.sort(key=lambda x: ((x.location.line or 0), (x.location.column or 0)) if x.location else (0, 0))
+        raise (errors[0] if len(errors) == 1 else SpecErrors(errors)) from None
