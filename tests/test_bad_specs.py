@@ -67,6 +67,13 @@ CASES = [
     ("path_name_taken.yaml", "12:16", "the path variable needs the name 'x', which the model already uses"),
     ("control_horizon_too_long.yaml", "13:20", "controller.control_horizon: control_horizon (8) may not exceed"),
     ("lmpc_singular_R.yaml", "12:6", "controller.R: R must be positive definite"),
+    # what only a run found before (a traceback after 'ok' from validate)
+    ("cvodes_dae.yaml", "14:15", "simulation.integrator: cvodes integrates ODEs; use idas"),
+    ("discrete_cvodes.yaml", "8:26", "simulation.integrator: a discrete-time model is simulated by its own update"),
+    ("unknown_sim_parameter.yaml", "9:16", "'lamda' is not one of the model's parameters (hint: did you mean 'lam'?)"),
+    ("unknown_solver_option.yaml", "14:14", "ipopt refused its options: No such IPOPT option: max_itr"),
+    ("unknown_qp_option.yaml", "12:33", "the QP solver daqp refused its options: Unknown option: eps_abs"),
+    ("several_errors.yaml", "4:7", "model.dt: expected a number, got 'fast'"),
 ]
 
 
@@ -99,6 +106,28 @@ def test_bad_spec_in_a_real_process(name):
     assert proc.stderr.startswith(f"error: {path}:")
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", [c[0] for c in CASES])
+def test_validate_and_run_refuse_the_same_specs(name, tmp_path):
+    """Whatever validate refuses, run refuses with the same lines, before writing anything."""
+    path = HERE / name
+    v = CliRunner().invoke(app, ["validate", str(path)])
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "--no-plots", "--quiet"])
+    assert v.exit_code == r.exit_code == 2
+    assert r.output == v.output
+    assert not (tmp_path / "out").exists()
+
+
+def test_several_errors_in_one_spec_are_all_reported():
+    path = HERE / "several_errors.yaml"
+    result = CliRunner().invoke(app, ["validate", str(path)])
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 2
+    assert lines == [f"error: {path}:4:7: model.dt: expected a number, got 'fast'",
+                     f"error: {path}:5:22: model.states.x.unit: expected a string, got 3",
+                     f"error: {path}:7:3: model.x00: unknown key 'x00' (hint: did you mean 'x0'?)",
+                     f"error: {path}:8:21: simulation.steps: input should be greater than or equal to 1, got 0"]
 
 
 def test_run_refuses_a_bad_spec_and_keeps_earlier_results(tmp_path):

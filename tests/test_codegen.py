@@ -174,3 +174,25 @@ def test_fgm_status_reports_a_violated_row(tmp_path):
         long_status.append(so2.lateral_solve(x, u))
         assert so2.lateral_iterations() == 60 * 300
     assert 1 in short_status and long_status == [0, 0]
+
+
+def test_generated_files_do_not_depend_on_where_the_spec_is(tmp_path, monkeypatch):
+    """The same spec copied to two folders and named by a relative, an absolute and a './' path: hilo codegen
+    writes byte-identical files (they named the path as typed before)."""
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli.app import app
+
+    text = (PROBLEMS / "lateral_car_hil.yaml").read_text()
+    for folder in ("a", "b/deeper"):
+        (tmp_path / folder).mkdir(parents=True)
+        (tmp_path / folder / "car.yaml").write_text(text)
+    monkeypatch.chdir(tmp_path)
+    outs = []
+    for i, spec in enumerate(["a/car.yaml", str(tmp_path / "b" / "deeper" / "car.yaml"), "./a/../b/deeper/car.yaml"]):
+        r = CliRunner().invoke(app, ["codegen", spec, "--out", f"out{i}"])
+        assert r.exit_code == 0, r.output
+        outs.append({p.relative_to(tmp_path / f"out{i}"): p.read_bytes()
+                     for p in sorted((tmp_path / f"out{i}").rglob("*")) if p.is_file()})
+    assert len(outs[0]) == 15 and outs[0] == outs[1] == outs[2]
+    assert all(b"car.yaml" not in body and str(tmp_path).encode() not in body for body in outs[0].values())

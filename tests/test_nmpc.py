@@ -111,3 +111,20 @@ def test_dae_with_runge_kutta_in_the_controller():
     res = run_closed_loop(p)
     assert res.success
     assert res.X[-1, 0] == pytest.approx(2.0, abs=2e-3)
+
+
+NMPC_PROBLEMS = sorted(p.name for p in PROBLEMS.glob("*.yaml") if "type: nmpc" in p.read_text())
+
+
+@pytest.mark.parametrize("horizon", [10, 20, 40, 80])
+@pytest.mark.parametrize("name", NMPC_PROBLEMS)
+def test_every_nmpc_problem_runs_at_every_horizon(name, horizon):
+    """The default solver (IPOPT) without a failed step at horizons 10 to 80. The first solve is a cold start
+    with IPOPT's own initialization: with the warm-start options it failed at step 0 on the bike at horizon
+    40 (iteration limit) and on its trajectory at 80, and took 40 s at horizon 80."""
+    from hilo_cli.loop.problem import load_problem
+
+    res = run_closed_loop(load_problem(PROBLEMS / name, [f"controller.horizon={horizon}"]))
+    assert res.success, res.message
+    assert res.steps == res.steps_requested
+    assert res.infos[0].iterations <= 250  # 500 (the limit) and 180 before

@@ -19,16 +19,12 @@ import traceback
 import typer
 
 from hilo_cli.cli import codegen, hil, linearize, run, schema, validate
+from hilo_cli.cli.common import report
 from hilo_cli.errors import EXIT_INTERNAL_ERROR, EXIT_INTERRUPTED, HiloError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="hilo: a declarative problem compiler for optimal control and estimation. "
                        "Write a spec (YAML or JSON); validate it, run it, read the results.")
-
-
-def report(err: HiloError) -> None:
-    """A user's error: one paragraph (one line per problem) on stderr."""
-    typer.echo(f"error: {err.format()}", err=True)
 
 
 def internal_error_report(err: BaseException) -> str:

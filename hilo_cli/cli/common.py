@@ -6,10 +6,16 @@ from pathlib import Path
 
 import typer
 
-from hilo_cli.errors import SpecError
+from hilo_cli.errors import HiloError, SpecError
 
 SetOption = typer.Option(None, "--set", metavar="KEY=VALUE",
                          help="Override a spec value, e.g. --set controller.horizon=30 (repeatable).")
+
+
+def report(err: HiloError) -> None:
+    """A user's error on stderr: one line per problem, each starting with 'error: '."""
+    for line in err.format().splitlines() or [type(err).__name__]:
+        typer.echo(f"error: {line}", err=True)
 
 
 def lmpc_problem(spec: Path, sets: list[str], command: str):

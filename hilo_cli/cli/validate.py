@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import SetOption
+from hilo_cli.cli.common import SetOption, report
 from hilo_cli.errors import EXIT_SPEC_ERROR, SpecError
 
 NAME = "validate"
@@ -27,7 +27,7 @@ def command(specs: List[Path] = typer.Argument(..., help="Spec files to check.")
             p = load_problem(spec, set_ or [])
             check_problem(p)
         except SpecError as e:  # report it and go on with the next spec
-            typer.echo(f"error: {e.format()}", err=True)
+            report(e)
             bad += 1
             continue
         m = p.model

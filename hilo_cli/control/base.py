@@ -15,6 +15,7 @@ solver ('lmpc.generated': a backend that replaces the type's default for that so
 from __future__ import annotations
 
 import importlib
+import re
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -113,9 +114,17 @@ def check_controller(problem: Problem) -> None:
 
 
 def solver_message(err: Exception) -> str:
-    """The line of a CasADi exception that says what went wrong (its last), at most 300 characters."""
+    """What a CasADi exception says went wrong, without its source locations: 'Unknown option: x', 'No such
+    IPOPT option: x', 'type mismatch' (at most 300 characters)."""
     lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
-    return lines[-1][:300] if lines else type(err).__name__
+    if not lines:
+        return type(err).__name__
+    located = [i for i, ln in enumerate(lines) if re.search(r"\.(?:cpp|hpp|h):\d+:", ln)]
+    if located and "Assertion" not in lines[located[-1]]:
+        text = re.sub(r"^.*?\.(?:cpp|hpp|h):\d+:\s*", "", lines[located[-1]])
+    else:
+        text = lines[-1]
+    return text[:300]
 
 
 def stage_costs(problem: Problem, res) -> np.ndarray:

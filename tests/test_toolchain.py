@@ -1,0 +1,57 @@
+"""The one compile cache (embedded/toolchain.py): a library is reused only for the same sources, compiler,
+flags and target; `hilo validate` compiles nothing."""
+
+import os
+import shutil
+import stat
+
+import pytest
+from typer.testing import CliRunner
+
+from hilo_cli.cli.app import app
+from hilo_cli.embedded.toolchain import cache_key, compile_library, compiler_identity
+
+from helpers import PROBLEMS
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+SOURCE = {"f.c": "int f(void) { return 41 + 1; }\n"}
+
+
+def test_library_is_reused_only_for_the_same_sources_compiler_and_flags(tmp_path, monkeypatch):
+    monkeypatch.setenv("HILO_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("CC", raising=False)
+    a = compile_library(SOURCE, "f.c", "libf.so", ("-O2",))
+    before = a.stat().st_mtime_ns
+    assert compile_library(SOURCE, "f.c", "libf.so", ("-O2",)) == a and a.stat().st_mtime_ns == before
+    assert compile_library(SOURCE, "f.c", "libf.so", ("-O3",)) != a
+    assert compile_library({"f.c": SOURCE["f.c"] + "\n"}, "f.c", "libf.so", ("-O2",)) != a
+    wrapper = tmp_path / "bin" / "cc"  # the same gcc behind another name: another compiler to the cache
+    wrapper.parent.mkdir()
+    wrapper.write_text(f"#!/bin/sh\nexec {shutil.which('gcc')} \"$@\"\n")
+    wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR)
+    monkeypatch.setenv("CC", str(wrapper))
+    assert compile_library(SOURCE, "f.c", "libf.so", ("-O2",)) != a
+    assert len(list((tmp_path / "cache" / "lib").iterdir())) == 4
+
+
+def test_native_target_is_part_of_the_key():
+    """-march=native is keyed by what it resolves to on this machine (gcc's expanded -march=<cpu>), so a
+    cache copied to another CPU is not reused there."""
+    ident = compiler_identity(shutil.which("gcc"), ("-O3", "-march=native"))
+    assert "-march=native" in ident and any(w.startswith("-march=") and w != "-march=native" for w in ident.split())
+    assert cache_key(SOURCE, "gcc", ("-O3", "-march=native")) != cache_key(SOURCE, "gcc", ("-O3",))
+
+
+@pytest.mark.parametrize("spec,sets", [
+    ("lateral_car_hil.yaml", ["controller.solver.name=generated"]),
+    ("bike_setpoint.yaml", ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
+                            "controller.solver.compile=true"])])
+def test_validate_compiles_nothing(tmp_path, monkeypatch, spec, sets):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("HILO_CACHE", str(cache))
+    args = ["validate", str(PROBLEMS / spec)]
+    for s in sets:
+        args += ["--set", s]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert not cache.exists() or not any(os.scandir(cache))
