@@ -44,12 +44,23 @@ def test_discrete_problem_reaches_the_origin(tmp_path):
 
 
 def test_overrides_on_the_command_line(tmp_path):
+    """An override has the effect of the same edit in the file; a bound override shows in the result."""
     r = run("run", BIKE, "--out", str(tmp_path / "b"), "--quiet", "--no-plots", "--set", "simulation.steps=5",
-            "--set", "controller.horizon=8")
+            "--set", "controller.horizon=8", "--set", "model.inputs.a.max=0.5")
     assert r.exit_code == 0, r.output
     s = json.loads((tmp_path / "b" / "summary.json").read_text())
     assert s["steps_completed"] == 5 and "plots" not in s
     assert not (tmp_path / "b" / "plots").exists()
+    assert s["final_state"]["v"] == pytest.approx(5 * 0.05 * 0.5, abs=1e-6)  # a at its overridden bound 0.5
+    edited = tmp_path / "edited.yaml"
+    text = open(BIKE).read()
+    for old, new in (("horizon: 20", "horizon: 8"), ("steps: 100", "steps: 5"), ("min: -1, max: 1}", "min: -1, max: 0.5}")):
+        assert text.count(old) == 1
+        text = text.replace(old, new)
+    edited.write_text(text)
+    r = run("run", str(edited), "--out", str(tmp_path / "e"), "--quiet", "--no-plots")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "e" / "trajectory.csv").read_bytes() == (tmp_path / "b" / "trajectory.csv").read_bytes()
     r = run("validate", BIKE, "--set", "controller.horizon=-1")
     assert r.exit_code == 2
     assert "--set controller.horizon=-1: controller.horizon: input should be greater than or equal to 1" in r.output
@@ -94,13 +105,40 @@ def test_interrupted_loop_keeps_the_finished_steps(tmp_path):
 
 
 def test_ctrl_c_in_a_real_process(tmp_path):
+    """SIGINT once the loop has finished a few steps (read from the progress bar, which hilo draws when its
+    stderr is a terminal: here a pty): the finished steps are written, exit code 130."""
+    import os
+    import pty
+    import re
+    import select
+
     out = tmp_path / "long"
+    master, slave = pty.openpty()
     proc = subprocess.Popen([sys.executable, "-m", "hilo_cli", "run", BIKE, "--out", str(out), "--no-plots",
-                             "--set", "simulation.steps=1000000"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    time.sleep(6)
+                             "--set", "simulation.steps=1000000"], stdout=subprocess.PIPE, stderr=slave)
+    os.close(slave)
+    seen, deadline = b"", time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if select.select([master], [], [], 1.0)[0]:
+            seen += os.read(master, 4096)
+        if any(int(n) >= 3 for n in re.findall(rb"(\d+)/1000000", seen)):
+            break
+    else:
+        proc.kill()
+        raise AssertionError(f"no progress within 120 s: {seen[-300:]!r}")
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    proc.wait(timeout=60)
+    err = b""
+    while select.select([master], [], [], 0.5)[0]:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the pty is closed once the process has gone
+            break
+        if not chunk:
+            break
+        err += chunk
+    os.close(master)
+    err = err.decode(errors="replace")
     assert proc.returncode == 130, err
     assert "interrupted: stopped by the user after" in err and "Traceback" not in err
     s = json.loads((out / "summary.json").read_text())
@@ -130,10 +168,28 @@ simulation:
 
 
 def test_plant_model_mismatch(tmp_path):
+    """The plant runs with simulation.parameters (k = 0.25), the controller with the model's k = 0.2: the
+    recorded states are those of dh/dt = q_in - 0.25 sqrt(h) integrated by scipy under the recorded inputs, not
+    those of the controller's model, and the level settles below the reference (more outflow than the
+    controller expects)."""
+    from scipy.integrate import solve_ivp
+
     p = load_problem(PROBLEMS / "tank_dae.yaml", ["simulation.parameters={k: 0.25}", "simulation.steps=30"])
     res = run_closed_loop(p)
-    # the controller believes k = 0.2; on the real plant (k = 0.25) the level settles below the reference
-    assert res.success and res.X[-1, 0] < 1.99
+    assert res.success
+
+    def integrate(k):
+        h = [0.5]
+        for u in res.U[:, 0]:
+            sol = solve_ivp(lambda t, y: [u - k * np.sqrt(max(y[0], 0.0))], (0, 1.0), [h[-1]], rtol=1e-11,
+                            atol=1e-12)
+            h.append(sol.y[0, -1])
+        return np.array(h)
+
+    np.testing.assert_allclose(res.X[:, 0], integrate(0.25), atol=1e-7)
+    np.testing.assert_allclose(res.Z[:, 0], 0.25 * np.sqrt(res.X[:, 0]), atol=1e-9)  # the plant's outflow
+    assert np.abs(res.X[:, 0] - integrate(0.2)).max() > 0.1
+    assert 1.5 < res.X[-1, 0] < 1.99
 
 
 def test_help_is_fast_and_does_not_import_heavy_modules():
@@ -145,11 +201,25 @@ def test_help_is_fast_and_does_not_import_heavy_modules():
     assert r.returncode == 0 and "validate" in r.stdout and "run" in r.stdout
 
 
-def test_validate_never_imports_torch():
-    code = ("import sys; from typer.testing import CliRunner; from hilo_cli.cli.app import app; "
-            f"r = CliRunner().invoke(app, ['validate', {BIKE!r}]); print(r.exit_code, 'torch' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert out.stdout.split() == ["0", "False"]
+@pytest.mark.parametrize("command", [["validate", BIKE], ["--help"], ["run", BIKE, "--no-plots", "--quiet",
+                                                                      "--set", "simulation.steps=2"]])
+def test_no_command_imports_torch_or_sklearn_without_a_learned_component(tmp_path, command):
+    """Stand-in torch and sklearn packages lie first on the path, so an import of either would succeed and
+    show in sys.modules (whether or not the real ones are installed)."""
+    for name in ("torch", "sklearn"):
+        (tmp_path / "fake" / name).mkdir(parents=True)
+        (tmp_path / "fake" / name / "__init__.py").write_text("")
+    if command[0] == "run":
+        command = command + ["--out", str(tmp_path / "out")]
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); from typer.testing import CliRunner; "
+            "from hilo_cli.cli.app import app; r = CliRunner().invoke(app, sys.argv[2:]); "
+            "print(r.exit_code, 'torch' in sys.modules, 'sklearn' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "fake"), *command], capture_output=True,
+                         text=True, timeout=120)
+    assert out.stdout.split() == ["0", "False", "False"], out.stdout + out.stderr
+    probe = subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]); import torch; "
+                            "print('torch' in sys.modules)", str(tmp_path / "fake")], capture_output=True, text=True)
+    assert probe.stdout.strip() == "True"  # the stand-in is what an import would find
 
 
 def test_a_model_that_evaluates_to_nan_fails_cleanly(tmp_path):
@@ -182,3 +252,27 @@ def test_every_shipped_problem_validates():
     r = run("validate", *specs)
     assert r.exit_code == 0, r.output
     assert r.output.count(": ok (") == len(specs)
+
+
+def test_an_internal_error_is_one_line_exit_3_and_a_file(monkeypatch, tmp_path):
+    """A bug (any exception that is not a HiloError) prints one line naming a file with the traceback."""
+    import hilo_cli.loop.problem as problem_module
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("a bug in hilo")
+
+    monkeypatch.setattr(problem_module, "load_problem", broken)
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    r = run("validate", BIKE)
+    assert r.exit_code == 3
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("internal error: ZeroDivisionError: a bug in hilo; details in ")
+    report = lines[0].split("details in ")[1].split(" (please report it)")[0]
+    assert report.startswith(str(tmp_path)) and "Traceback" not in r.output
+    text = open(report).read()
+    assert "Traceback" in text and "ZeroDivisionError: a bug in hilo" in text and "def broken" not in r.output
+
+
+def test_a_user_error_is_not_an_internal_error():
+    r = run("hil", BIKE)  # neither --port nor --emulate
+    assert r.exit_code == 2 and r.output.strip() == "error: give either --port URL or --emulate qemu|host"

@@ -104,3 +104,23 @@ def test_cli_linearize_bad_point():
     r = CliRunner().invoke(app, ["linearize", str(PROBLEMS / "bike_setpoint.yaml"), "--at", "speed=2"])
     assert r.exit_code == 2
     assert "'speed' is not a state, input or algebraic variable" in r.output
+
+
+def test_cli_linearize_at_an_equilibrium():
+    """The tank at the inflow q_in = 0.3: the level where k sqrt(h) = q_in (h = 2.25, q_out = 0.3), and there
+    dh/dt = (q_in - k sqrt(h))/area linearizes to A = -k/(2 sqrt(h) area), B = 1/area (by hand), and so does the
+    fill rate."""
+    r = CliRunner().invoke(app, ["linearize", str(PROBLEMS / "tank_dae.yaml"), "--at", "q_in=0.3", "--at", "h=1",
+                                 "--equilibrium"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    k, area = 0.2, 1.0
+    h = (0.3 / k) ** 2
+    assert out["x"] == pytest.approx([h], rel=1e-10) and out["u"] == [0.3]
+    np.testing.assert_allclose(out["A"], [[-k / (2 * np.sqrt(h) * area)]], rtol=1e-10)
+    np.testing.assert_allclose(out["B"], [[1 / area]], rtol=1e-10)
+    assert out["outputs"] == ["fill_rate"]  # (q_in - q_out)/area, q_out eliminated through 0 = q_out - k sqrt(h)
+    np.testing.assert_allclose(out["C"], [[-k / (2 * np.sqrt(h) * area)]], rtol=1e-10)
+    np.testing.assert_allclose(out["D"], [[1 / area]], rtol=1e-10)
+    r = CliRunner().invoke(app, ["linearize", str(PROBLEMS / "bike_setpoint.yaml"), "--equilibrium"])
+    assert r.exit_code == 2 and "no equilibrium can be computed" in r.output  # px, py never settle

@@ -32,10 +32,12 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     steps = problem.spec.simulation.steps
     show = not quiet and sys.stderr.isatty()
     if show:
+        from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+        # on stderr, where the check above looked: stdout stays for what a command prints as its result
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeRemainingColumn(), transient=True) as bar:
+                      TimeRemainingColumn(), transient=True, console=Console(stderr=True)) as bar:
             task = bar.add_task(problem.spec.name, total=steps)
             res = run_closed_loop(problem, on_step=lambda k, info: bar.advance(task))
     else:
