@@ -54,7 +54,8 @@ def test_overrides_on_the_command_line(tmp_path):
     assert s["final_state"]["v"] == pytest.approx(5 * 0.05 * 0.5, abs=1e-6)  # a at its overridden bound 0.5
     edited = tmp_path / "edited.yaml"
     text = open(BIKE).read()
-    for old, new in (("horizon: 20", "horizon: 8"), ("steps: 100", "steps: 5"), ("min: -1, max: 1}", "min: -1, max: 0.5}")):
+    edits = (("horizon: 20", "horizon: 8"), ("steps: 100", "steps: 5"), ("min: -1, max: 1}", "min: -1, max: 0.5}"))
+    for old, new in edits:
         assert text.count(old) == 1
         text = text.replace(old, new)
     edited.write_text(text)

@@ -13,7 +13,7 @@ from hilo_cli.control.condensing import condense, condense_controller
 from hilo_cli.embedded.codegen import Settings, render, write
 from hilo_cli.loop.problem import load_problem
 
-from helpers import PROBLEMS, ExactQP
+from helpers import PROBLEMS, ExactQP, fgm_reference
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 STRICT = ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -52,19 +52,27 @@ def test_strict_c99_and_no_heap(tmp_path, precision):
 
 
 def test_clean_under_asan_and_ubsan(tmp_path):
-    write(render(lateral_qp(), "lateral", "spec", "double", fgm(3, 20)), tmp_path)
+    """50 warm-started solves under ASan and UBSan: the fixed iteration bound, and the first (cold) solve is
+    fgm_reference's iterate."""
+    qp = lateral_qp()
+    write(render(qp, "lateral", "spec", "double", fgm(3, 20)), tmp_path)
     (tmp_path / "main.c").write_text("""#include "lateral.h"
 #include <stdio.h>
 int main(void) {
     double x[3] = {0.3, 0.0, 0.0}, u[20];
-    int k, it = 0;
+    int i, k, it = 0;
     lateral_init();
     for (k = 0; k < 50; ++k) {
         (void)lateral_solve(x, u);
         it += lateral_iterations();
+        if (k == 0) {
+            for (i = 0; i < 20; ++i) {
+                printf("%.17g ", u[i]);
+            }
+        }
         x[0] += 0.01 * x[1]; x[1] += 0.015 * x[2]; x[2] += 0.5 * u[0] - 0.1 * x[2];
     }
-    printf("%d %.6f\\n", it, u[0]);
+    printf("%d\\n", it);
     return 0;
 }
 """)
@@ -73,7 +81,10 @@ int main(void) {
                              str(tmp_path / "lateral.c"), "-o", str(exe)], check=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split()[0] == str(50 * 3 * 20)  # the fixed iteration bound
+    values = out.stdout.split()
+    assert values[-1] == str(50 * 3 * 20)  # the fixed iteration bound
+    np.testing.assert_allclose([float(v) for v in values[:20]], fgm_reference(qp, np.array([0.3, 0.0, 0.0]), 3, 20),
+                               atol=1e-12, rtol=0)
 
 
 def test_output_is_deterministic_and_constants_round_trip():
@@ -116,27 +127,31 @@ def test_fast_gradient_meets_its_a_priori_bound(tmp_path, inner):
 
 
 def test_more_iterations_approach_the_exact_solution(tmp_path):
+    """The augmented Lagrangian with a fixed penalty converges, slowly: every tier of iterations is closer to
+    the exact QP than the one before, and 1000 x 300 is within 5 % of the input range (0.2)."""
     qp = lateral_qp()
     exact = ExactQP(qp)
     errors = []
-    for outer, inner in ((2, 10), (10, 50), (50, 200)):
+    for outer, inner in ((2, 10), (10, 50), (50, 200), (1000, 300)):
         _, so, solve = build(qp, tmp_path / f"{outer}", "double", fgm(outer, inner))
         worst = 0.0
         for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3], [0.1, -0.06, -0.4]):
             so.lateral_init()
             worst = max(worst, np.abs(solve(np.array(x0)) - exact(np.array(x0))[0]).max())
         errors.append(worst)
-    assert errors[0] > errors[1] > errors[2]
+    assert errors[0] > errors[1] > errors[2] > errors[3]
+    assert errors[3] <= 0.05 * 0.2
 
 
-def test_single_and_double_precision_agree(tmp_path):
+@pytest.mark.parametrize("precision,atol", [("double", 1e-12), ("single", 2e-5)])
+def test_both_precisions_compute_the_method_of_an_independent_implementation(tmp_path, precision, atol):
+    """The generated C in double and in float against fgm_reference (NumPy, double): the same iterate after
+    the same iterations, to the rounding of each precision."""
     qp = lateral_qp()
-    _, sd, solve_d = build(qp, tmp_path / "d", "double")
-    _, sf, solve_f = build(qp, tmp_path / "f", "single")
-    for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3]):
-        sd.lateral_init()
-        sf.lateral_init()
-        np.testing.assert_allclose(solve_f(np.array(x0)), solve_d(np.array(x0)), atol=1e-5)
+    _, so, solve = build(qp, tmp_path, precision, fgm(3, 20))
+    for x0 in ([0.3, 0.0, 0.0], [-0.2, 0.05, 0.3], [0.1, -0.06, -0.4]):
+        so.lateral_init()
+        np.testing.assert_allclose(solve(np.array(x0)), fgm_reference(qp, np.array(x0), 3, 20), atol=atol, rtol=0)
 
 
 def test_cli_codegen(tmp_path):

@@ -10,44 +10,9 @@ from hilo_cli.control.condensing import condense_controller
 from hilo_cli.loop.closed_loop import run_closed_loop
 from hilo_cli.loop.problem import load_problem
 
-from helpers import PROBLEMS, matrix_text, problem_from_text
+from helpers import PROBLEMS, lateral_matrices, lateral_reference_loop, matrix_text, problem_from_text, sparse_solution
 
 SPEC = PROBLEMS / "lateral_car_hil.yaml"
-
-
-def lateral_matrices():
-    """The car's continuous matrices written out by hand and sampled by scipy (not by hilo)."""
-    vx, Iz, lf, lr, Cf, Cr = 1.5, 27.8e-6, 0.029, 0.033, 0.5942, 0.7462
-    Ac = np.array([[0, vx, 0], [0, 0, 1], [0, 0, -(lf * lf * Cf + lr * lr * Cr) / (vx * Iz)]])
-    Bc = np.array([[0], [0], [lf * Cf / Iz]])
-    M = sl.expm(np.block([[Ac, Bc], [np.zeros((1, 4))]]) * 0.015)
-    return M[:3, :3], M[:3, 3:]
-
-
-def sparse_solution(A, B, Q, R, P, N, x0, ulb, uub, xlb, xub, c=None):
-    """The same MPC with the states as variables and the dynamics x+ = A x + B u + c as equalities, solved by
-    DAQP (qrqp reported success on this ill-conditioned sparse problem with a point that broke the psi bound by
-    0.08)."""
-    nx, nu = B.shape
-    c = np.zeros(nx) if c is None else np.asarray(c, float)
-    X = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
-    U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
-    J, g, lbg, ubg = 0, [X[0] - x0], [np.zeros(nx)], [np.zeros(nx)]
-    for k in range(N):
-        J += ca.bilin(ca.DM(Q), X[k], X[k]) + ca.bilin(ca.DM(R), U[k], U[k])
-        g.append(X[k + 1] - ca.mtimes(ca.DM(A), X[k]) - ca.mtimes(ca.DM(B), U[k]) - c)
-        lbg.append(np.zeros(nx))
-        ubg.append(np.zeros(nx))
-    J += ca.bilin(ca.DM(P), X[N], X[N])
-    w = ca.vertcat(*[v for k in range(N) for v in (X[k], U[k])], X[N])
-    lbw = np.concatenate([np.concatenate([np.full(nx, -np.inf) if k == 0 else xlb, ulb]) for k in range(N)] + [xlb])
-    ubw = np.concatenate([np.concatenate([np.full(nx, np.inf) if k == 0 else xub, uub]) for k in range(N)] + [xub])
-    qp = ca.qpsol("sparse", "daqp", {"x": w, "f": J, "g": ca.vertcat(*g)}, {})
-    sol = qp(lbx=lbw, ubx=ubw, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
-    assert qp.stats()["success"]
-    wv = np.array(sol["x"]).ravel()
-    Us = np.concatenate([wv[k * (nx + nu) + nx:(k + 1) * (nx + nu)] for k in range(N)])
-    return Us, float(sol["f"])
 
 
 def condensed_solution(qp, x0):
@@ -155,9 +120,16 @@ def test_affine_model_generated_solver_gives_the_sparse_closed_loop(method, tmp_
     np.testing.assert_allclose(gen.X, sparse.X, atol=1e-5 if method == "dual_active_set" else 2e-3)
 
 
-def test_lateral_car_closed_loop_matches_the_reference_cost():
-    res = run_closed_loop(load_problem(SPEC))
+def test_lateral_car_closed_loop_matches_the_reference_loop():
+    """hilo's loop (its own linearization and sampling, DAQP, the plant by CVODES) against one computed without
+    hilo (helpers.lateral_reference_loop: hand-sampled matrices, qpOASES on a sparse formulation)."""
+    from hilo_cli.loop.metrics import closed_loop_cost
+
+    p = load_problem(SPEC)
+    res = run_closed_loop(p)
+    X, U, cost = lateral_reference_loop()
     assert res.success
-    cost = float(np.sum(10 * res.X[:-1, 0] ** 2 + res.X[:-1, 1] ** 2 + 0.01 * res.X[:-1, 2] ** 2 + res.U[:, 0] ** 2))
-    assert cost == pytest.approx(44.84, abs=0.01)  # the exact closed loop's stage-cost sum (embedded notes)
+    np.testing.assert_allclose(res.U, U, atol=1e-7)
+    np.testing.assert_allclose(res.X, X, atol=1e-7)  # the plant is CVODES at tolerance 1e-10
+    assert closed_loop_cost(p, res) == pytest.approx(cost, rel=1e-7)
     assert np.abs(res.U).max() <= 0.1 + 1e-9 and np.abs(res.X[:, 1]).max() <= 0.1 + 1e-7

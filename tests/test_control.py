@@ -90,30 +90,18 @@ def test_lqr_balances_the_nonlinear_cartpole():
     np.testing.assert_allclose(res.X[-1], [0, np.pi, 0, 0], atol=1e-3)
 
 
-def test_finite_horizon_lqr_equals_unconstrained_nmpc():
-    from hilo_cli.control.nmpc import NMPC
-
+def test_finite_horizon_lqr_equals_the_exact_open_loop_solution():
+    """Applying K_0..K_5 in a closed loop reproduces the optimal input sequence of the 6-step LQ problem from
+    x0 (the principle of optimality), solved exactly as a least-squares problem by scipy (helpers.bvls_reference
+    with infinite bounds): hilo's closed loop against an independent solution."""
     P = np.diag([5.0, 4.0, 3.0])
-    lqr = build_controller(problem_from_text(linear_spec(
-        f"  type: lqr\n  Q: {matrix_text(Q)}\n  R: {matrix_text(R)}\n  horizon: 6\n  P: {matrix_text(P)}").replace(
-        "controller:", "simulation: {steps: 6}\ncontroller:")))
-    nmpc = problem_from_text(linear_spec(f"""  type: nmpc
-  horizon: 6
-  stage_cost:
-    - {{vars: [x1, x2, x3], weight: {matrix_text(Q)}}}
-    - {{vars: [u1, u2], weight: {matrix_text(R)}}}
-  terminal_cost:
-    - {{vars: [x1, x2, x3], weight: {matrix_text(P)}}}"""))
-    mpc = NMPC(nmpc.model, nmpc.objective, nmpc.spec.controller)
-    x = np.array([1.0, -2.0, 0.5])
-    mpc.solve(x)
-    # applying K_0..K_5 to the model reproduces the NMPC's whole optimal input sequence
-    xs, us = x, []
-    for k in range(6):
-        u, _ = lqr.solve(xs)
-        us.append(u)
-        xs = A @ xs + B @ u
-    np.testing.assert_allclose(np.array(us), mpc.predicted_inputs(), atol=1e-6)
+    text = linear_spec(f"  type: lqr\n  Q: {matrix_text(Q)}\n  R: {matrix_text(R)}\n  horizon: 6\n  P: {matrix_text(P)}")
+    text = text.replace("controller:", "simulation: {steps: 6}\ncontroller:")
+    p = problem_from_text(text.replace("  inputs:", "  x0: {x1: 1, x2: -2, x3: 0.5}\n  inputs:"))
+    res = run_closed_loop(p)
+    ref = bvls_reference(A, B, Q, R, P, np.array([1.0, -2.0, 0.5]), 6, np.full(2, -np.inf), np.full(2, np.inf))
+    assert res.success and res.steps == 6
+    np.testing.assert_allclose(res.U, ref, atol=1e-9)
 
 
 def fopdt(kp, ki, aw="clamping", steps=300, umax=1.5):

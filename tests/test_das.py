@@ -13,7 +13,7 @@ from hilo_cli.embedded.binding import load_generated
 from hilo_cli.embedded.codegen import Settings, das_data, render
 from hilo_cli.loop.problem import load_problem
 
-from helpers import PROBLEMS, ExactQP, problem_from_text
+from helpers import PROBLEMS, ExactQP, lateral_reference_loop, problem_from_text
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
@@ -122,26 +122,29 @@ def test_equations_and_matrices_give_the_same_c_data():
 
 
 def test_strict_build_and_sanitizers(qp, tmp_path):
+    """A 100-step closed loop (warm starts) and an infeasible state under ASan and UBSan, strict C99: every
+    printed input is the exact QP's (qpOASES) for the printed state, every state follows from the last, and
+    the statuses are right."""
     from hilo_cli.embedded.codegen import write
 
     write(render(qp, "lat", "spec", "double"), tmp_path)
-    A, B = qp.Phi[3:6].tolist(), qp.Gamma[3:6, 0].tolist()  # x_1 = A x_0 + B u_0: the sampled model itself
-    step = "\n".join(f"        y[{i}] = {A[i][0]!r} * x[0] + {A[i][1]!r} * x[1] + {A[i][2]!r} * x[2] + {B[i]!r} * u[0];"
-                     for i in range(3))
+    A, B = qp.Phi[3:6].tolist(), qp.Gamma[3:6, :1].tolist()  # x_1 = A x_0 + B u_0: the sampled model itself
+    step = "\n".join(f"        y[{i}] = {A[i][0]!r} * x[0] + {A[i][1]!r} * x[1] + {A[i][2]!r} * x[2]"
+                     f" + {B[i][0]!r} * u[0];" for i in range(3))
     (tmp_path / "main.c").write_text("""#include "lat.h"
 #include <stdio.h>
 int main(void) {
     double x[3] = {0.3, 0.0, 0.0}, y[3], u[20];
-    int k, bad = 0;
+    int k;
     lat_init();
     for (k = 0; k < 100; ++k) {
-        bad += lat_solve(x, u) != LAT_SOLVED;
+        int status = lat_solve(x, u);
+        printf("%d %.17g %.17g %.17g %.17g\\n", status, x[0], x[1], x[2], u[0]);
 """ + step + """
         x[0] = y[0]; x[1] = y[1]; x[2] = y[2];
     }
     x[0] = 0.0; x[1] = 0.09; x[2] = 2.0;  /* infeasible */
-    bad += 10 * (lat_solve(x, u) != LAT_INFEASIBLE);
-    printf("%d\\n", bad);
+    printf("%d\\n", lat_solve(x, u));
     return 0;
 }
 """)
@@ -151,7 +154,16 @@ int main(void) {
                     str(tmp_path / "lat.c"), "-o", str(exe)], check=True)
     out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "0"
+    rows = [list(map(float, line.split())) for line in out.stdout.strip().splitlines()]
+    assert rows[-1] == [2.0]  # the infeasible state: status 2
+    loop = np.array(rows[:-1])
+    assert loop.shape == (100, 5) and np.all(loop[:, 0] == 0)
+    exact = ExactQP(qp)
+    for k, (_, *x, u0) in enumerate(loop):
+        Us, ok = exact(np.array(x))
+        assert ok and abs(u0 - Us[0]) <= 1e-6, (k, u0, Us[0])
+        if k + 1 < len(loop):
+            np.testing.assert_allclose(loop[k + 1, 1:4], np.array(A) @ np.array(x) + np.array(B)[:, 0] * u0, atol=1e-15)
 
 
 def test_generated_solver_in_hilo_run_matches_the_exact_closed_loop():
@@ -160,10 +172,10 @@ def test_generated_solver_in_hilo_run_matches_the_exact_closed_loop():
 
     p = load_problem(PROBLEMS / "lateral_car_hil.yaml", ["controller.solver.name=generated"])
     gen = run_closed_loop(p)
-    ref = run_closed_loop(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
+    X, U, cost = lateral_reference_loop()  # computed without hilo
     assert gen.success and gen.steps == 200
-    np.testing.assert_allclose(gen.U, ref.U, atol=2e-5)  # float32 code against the double QP
-    assert abs(closed_loop_cost(p, gen) - 44.8433) < 1e-3
+    np.testing.assert_allclose(gen.U, U, atol=2e-5)  # float32 code against the double QP
+    assert closed_loop_cost(p, gen) == pytest.approx(cost, rel=1e-5)
     assert np.max(np.abs(gen.X[:, 1])) <= 0.1 + 1e-5
 
 

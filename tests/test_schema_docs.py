@@ -39,6 +39,7 @@ def test_every_field_is_described():
 @pytest.mark.parametrize("spec", sorted(PROBLEMS.glob("*.yaml")), ids=lambda p: p.name)
 def test_shipped_problems_validate_against_the_json_schema(spec):
     import jsonschema
+
     from hilo_cli.load.yaml_reader import load_file
 
     data, _ = load_file(spec)
