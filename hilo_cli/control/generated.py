@@ -25,8 +25,6 @@ class GeneratedMPC(ControllerKind):
                                      source_text(problem.spec.name, problem.sha256))
         self.solver.init()
         self.nu = problem.model.nu
-        self.last_U = np.zeros(self.qp.H.shape[0])
-        self.last_x = np.zeros(self.qp.F.shape[1])
 
     @classmethod
     def from_problem(cls, problem: Problem) -> "GeneratedMPC":
@@ -47,13 +45,6 @@ class GeneratedMPC(ControllerKind):
         start = time.perf_counter()
         U, status, iters = self.solver.solve(dx)
         elapsed = time.perf_counter() - start
-        self.last_U, self.last_x = U, dx
         u = U[:self.nu] + self.ur
         return u, SolveInfo(status == 0, STATUS.get(status, f"status {status}"), iters, elapsed,
                             self.qp.cost(U, dx))
-
-    def predicted_inputs(self) -> np.ndarray:
-        return self.last_U.reshape(-1, self.nu) + self.ur
-
-    def predicted_states(self) -> np.ndarray:
-        return self.qp.states(self.last_U, self.last_x) + self.xr

@@ -45,12 +45,6 @@ class _Parser:
             return self.next()
         return None
 
-    def expect(self, op: str, what: str) -> Token:
-        t = self.accept(op)
-        if t is None:
-            raise ParseError(f"expected '{op}' {what}, found {self.describe(self.tok)}", self.tok.offset)
-        return t
-
     @staticmethod
     def describe(t: Token) -> str:
         if t.kind == "END":

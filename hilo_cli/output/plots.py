@@ -1,22 +1,58 @@
-"""Writers: PNG plots of a closed loop (headless matplotlib): variables against references and bounds."""
+"""Writers: PNG plots of a closed loop (headless matplotlib): variables against references, bounds and the
+constraints that bound one variable by numbers."""
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
 
+from hilo_cli.errors import ParseError
+from hilo_cli.lang.nodes import Compare, Name, Num, Unary
+from hilo_cli.lang.parser import parse_expression
 from hilo_cli.loop.closed_loop import LoopResult
 from hilo_cli.loop.problem import Problem
+
+LABEL_WIDTH = 24  # characters of a y-axis label per line
 
 
 def _axis_label(meta: dict, name: str) -> str:
     info = meta.get(name, {})
     label = info.get("label") or name
-    return f"{label} [{info['unit']}]" if info.get("unit") else label
+    text = f"{label} [{info['unit']}]" if info.get("unit") else label
+    return textwrap.fill(text.replace("$", r"\$"), LABEL_WIDTH)  # literal text, never matplotlib's mathtext
 
 
-def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: str, path: Path, step: bool):
+def _number(node) -> float | None:
+    if isinstance(node, Num):
+        return node.value
+    if isinstance(node, Unary) and isinstance(node.operand, Num):
+        return node.operand.value if node.op == "+" else -node.operand.value
+    return None
+
+
+def constraint_lines(problem: Problem) -> dict[str, list[tuple[float, bool]]]:
+    """The path constraints that bound one variable by numbers ('v <= 2', '-1 <= a <= 1'): variable name ->
+    [(value, soft)], for drawing; other constraints are not lines on one axis."""
+    ctrl = problem.spec.controller
+    out: dict[str, list[tuple[float, bool]]] = {}
+    for item in getattr(ctrl, "constraints", None) or []:
+        try:
+            node = parse_expression(item.expr)
+        except ParseError:
+            continue
+        if not isinstance(node, Compare):
+            continue
+        names = [o.name for o in node.operands if isinstance(o, Name)]
+        values = [v for v in map(_number, node.operands) if v is not None]
+        if len(names) == 1 and len(values) == len(node.operands) - 1:
+            out.setdefault(names[0], []).extend((v, item.soft is not None) for v in values)
+    return out
+
+
+def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: str, path: Path, step: bool,
+            lines: dict):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -39,6 +75,9 @@ def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: 
             for b in (lb, ub):
                 if np.isfinite(b):
                     ax.axhline(b, color="C3", linestyle=":", linewidth=1, label="bound")
+        for value, soft in lines.get(name, []):
+            ax.axhline(value, color="C2", linestyle="-." if soft else ":", linewidth=1,
+                       label="soft constraint" if soft else "constraint")
         ax.set_ylabel(_axis_label(problem.model.meta, name))
         ax.grid(True, alpha=0.3)
         handles, labels = ax.get_legend_handles_labels()
@@ -47,6 +86,7 @@ def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: 
             ax.legend(uniq.values(), uniq.keys(), loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"{problem.spec.name}: {title}")
+    fig.align_ylabels(axes[:, 0])
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -55,6 +95,7 @@ def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: 
 def write_plots(problem: Problem, res: LoopResult, folder: Path) -> list[str]:
     folder.mkdir(parents=True, exist_ok=True)
     m = problem.model
+    lines = constraint_lines(problem)
     written = []
     groups = [("states", m.states, res.X, res.t, m.bounds["x"], False)]
     if m.nz:
@@ -67,6 +108,6 @@ def write_plots(problem: Problem, res: LoopResult, folder: Path) -> list[str]:
         groups.append(("outputs", m.outputs, res.Y, res.t, None, False))
     for title, names, series, t, bounds, step in groups:
         path = folder / f"{title}.png"
-        _figure(names, series, t, problem, res, bounds, title, path, step)
+        _figure(names, series, t, problem, res, bounds, title, path, step, lines)
         written.append(f"plots/{path.name}")
     return written

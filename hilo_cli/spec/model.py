@@ -59,7 +59,9 @@ class Discretization(Strict):
         "radau", description="Collocation points: Gauss-Radau (stiffly accurate, order 2d-1, the choice for "
                              "DAEs) or Gauss-Legendre (order 2d). Default: radau.")
     degree: int = Field(3, ge=1, le=9, description="Collocation polynomial degree d. Default: 3.")
-    substeps: int = Field(1, ge=1, le=100, description="Integration steps per sampling interval. Default: 1.")
+    substeps: int = Field(1, ge=1, le=100, description="Steps per sampling interval: of the explicit method, or "
+                                                        "finite elements of the collocation (each with its own "
+                                                        "degree collocation points). Default: 1.")
 
 
 Variables = dict[Name, Annotated[Variable, BeforeValidator(none_to_empty)]]
@@ -78,8 +80,8 @@ class Model(Strict):
     time: Literal["continuous", "discrete"] = Field(
         "continuous", description="continuous: equations are 'dx/dt = ...' (and '0 = ...' for algebraic "
                                   "variables); discrete: 'x(k+1) = ...'. Default: continuous.")
-    dt: float = Field(gt=0, description="Sampling time in seconds: the controller's step and the simulation "
-                                        "step. Required.")
+    dt: float = Field(gt=0, description="Sampling time in seconds (all times in hilo are seconds): the "
+                                        "controller's step and the simulation step. Required.")
     states: Variables = Field(description="Differential (or discrete) states by name, in order.")
     inputs: Variables = Field(default_factory=dict, description="Inputs by name, in order. Default: none.")
     algebraic: Variables = Field(default_factory=dict, description="Algebraic variables z of a semi-explicit "
