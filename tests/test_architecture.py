@@ -153,3 +153,24 @@ def test_architecture_doc_names_every_package():
     doc = (ROOT / "docs" / "architecture.md").read_text()
     for pkg in set(ALLOWED) - {"core", "main"}:
         assert re.search(rf"`{pkg}/`", doc), f"docs/architecture.md does not describe {pkg}/"
+
+
+def test_a_wheel_carries_the_templates_as_package_data(tmp_path):
+    """Built and installed as a plain (not editable) package, hilo finds its templates through
+    importlib.resources and renders the solver."""
+    import subprocess
+
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", str(ROOT), "-w",
+                    str(tmp_path / "wheel")], check=True, capture_output=True)
+    wheel = next((tmp_path / "wheel").glob("hilo-*.whl"))
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(tmp_path / "site"),
+                    str(wheel)], check=True, capture_output=True)
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import hilo_cli\n"
+            "assert hilo_cli.__file__.startswith(sys.argv[1]), hilo_cli.__file__\n"
+            "from hilo_cli.embedded.codegen import environment\n"
+            "env = environment()\n"
+            "print(*(len(env.loader.get_source(env, t)[0]) for t in ('hilo_mpc_das.c.j2', 'firmware/main.c.j2')))")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "site")], capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert all(int(n) > 500 for n in out.stdout.split())
