@@ -1,5 +1,5 @@
-"""Runner side of NMPC: the NLP of ocp.py solved each sample by IPOPT, fatrop or CasADi's SQP method,
-warm started from the previous solution shifted by one stage, optionally as one compiled C function."""
+"""NMPC: the NLP of ocp/transcription.py solved each sample by IPOPT, fatrop or CasADi's SQP method, warm
+started from the previous solution shifted by one stage, optionally as one compiled C function."""
 
 from __future__ import annotations
 

@@ -35,10 +35,6 @@ class Problem:
     files: DataFiles | None = None  # every data file the spec names, read
     plant_p: np.ndarray | None = None  # the plant's parameter values (simulation.parameters applied)
 
-    @property
-    def base_dir(self) -> Path:
-        return self.path.parent
-
 
 def load_problem(path: str | Path, overrides: list[str] | None = None) -> Problem:
     """Load, validate and build a spec; every problem with it raises a located SpecError."""
