@@ -74,12 +74,18 @@ CASES = [
     ("unknown_solver_option.yaml", "14:14", "ipopt refused its options: No such IPOPT option: max_itr"),
     ("unknown_qp_option.yaml", "12:33", "the QP solver daqp refused its options: Unknown option: eps_abs"),
     ("several_errors.yaml", "4:7", "model.dt: expected a number, got 'fast'"),
+    # found in review: tracebacks, or accepted and then wrong
+    ("path_named_t.yaml", "12:16", "controller.path.name: 't' is reserved (time, a constant or a function)"),
+    ("lqr_without_inputs.yaml", "4:3", "a lqr controller needs a model with at least one input"),
+    ("empty_vars.yaml", "10:23", "controller.stage_cost[0].vars: expected at least 1 item, got none"),
+    ("codegen_name_host_board.yaml", "10:17", "codegen.name: the name host_board would overwrite"),
+    ("table_header_only.yaml", "10:38", "header_only.csv: a table needs a header row and at least two rows"),
 ]
 
 
 def test_every_file_has_a_case():
     assert len(CASES) >= 30
-    assert sorted(c[0] for c in CASES) == sorted(p.name for p in HERE.iterdir())
+    assert sorted(c[0] for c in CASES) == sorted(p.name for p in HERE.iterdir() if p.suffix in (".yaml", ".json"))
 
 
 @pytest.mark.parametrize("name,where,message", CASES, ids=[c[0] for c in CASES])

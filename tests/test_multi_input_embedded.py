@@ -1,5 +1,5 @@
 """The embedded path with more than one input (every shipped embedded problem has one): the LQ test system,
-3 states and 2 coupled inputs, both input bounds and a state bound active (x3 in [-1.2, 1.2]). The condensed QP against a sparse
+3 states and 2 coupled inputs, both input bounds and a state bound active (x3 in [-1.2, 1.2]). The condensed
 formulation, the generated solver's closed loop against the exact linear MPC, and the same over the serial
 protocol on the host board and on the emulated M4F."""
 

@@ -1,5 +1,6 @@
 """The extension points: the table of callable names in equations and the registry of controller kinds."""
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import casadi as ca
@@ -53,3 +54,42 @@ def test_controller_kinds_are_found_by_type_and_by_type_and_solver(monkeypatch):
     assert base.kind_of(SimpleNamespace(type="pid_like")) is PIDController
     with pytest.raises(ValueError, match="registered already"):
         base.register("nmpc", OSQPBackend)
+
+
+def test_a_problem_built_with_more_callables_uses_them_everywhere():
+    """Model equations, outputs, costs, constraints and PID set points all read the problem's table, and its
+    names are reserved: what a learned component will need."""
+    from hilo_cli.errors import SpecError
+    from hilo_cli.load.yaml_reader import parse_text
+    from hilo_cli.loop.closed_loop import run_closed_loop
+    from hilo_cli.loop.problem import build_problem
+    from hilo_cli.spec import parse_spec
+
+    table = BUILTINS.extended([Function("drag", 1, 1, lambda v: 0.5 * v * ca.fabs(v))])
+    text = """hilo: 1
+name: learned_like
+model:
+  dt: 0.1
+  states: {v: {}}
+  inputs: {f: {min: -2, max: 2}}
+  equations: 'dv/dt = f - drag(v)'
+  outputs: {loss: {expr: 'drag(v)*v'}}
+  x0: {v: 0}
+controller:
+  type: nmpc
+  horizon: 10
+  stage_cost: [{var: v, ref: 1, weight: 10}, {expr: '0.01*drag(f)^2'}]
+  constraints: ['drag(v) <= 0.6']
+  solver: {name: sqpmethod}
+simulation: {steps: 30}
+"""
+    data, smap = parse_text(text, "t.yaml")
+    p = build_problem(parse_spec(data, smap), smap, Path("t.yaml"), "0" * 64, table)
+    res = run_closed_loop(p)
+    assert res.success and abs(res.X[-1, 0] - 1.0) < 0.02
+    assert np.allclose(res.Y[:, 0], 0.5 * res.X[:, 0] * np.abs(res.X[:, 0]) * res.X[:, 0])
+    with pytest.raises(SpecError, match="unknown function 'drag'"):
+        build_problem(parse_spec(data, smap), smap, Path("t.yaml"), "0" * 64)
+    data, smap = parse_text(text.replace("states: {v: {}}", "states: {v: {}, drag: {}}"), "t.yaml")
+    with pytest.raises(SpecError, match="'drag' is reserved"):
+        build_problem(parse_spec(data, smap), smap, Path("t.yaml"), "0" * 64, table)

@@ -31,15 +31,26 @@ def test_library_is_reused_only_for_the_same_sources_compiler_and_flags(tmp_path
     wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR)
     monkeypatch.setenv("CC", str(wrapper))
     assert compile_library(SOURCE, "f.c", "libf.so", ("-O2",)) != a
-    assert len(list((tmp_path / "cache" / "lib").iterdir())) == 4
+    monkeypatch.setenv("CC", f"{shutil.which('gcc')} -DFROM_CC")  # $CC is a command line, split like a shell
+    assert compile_library(SOURCE, "f.c", "libf.so", ("-O2",)) != a
+    assert len(list((tmp_path / "cache" / "lib").iterdir())) == 5
+    assert not list((tmp_path / "cache" / "lib").glob("*/.build-*"))  # every build folder is gone
+
+
+def test_a_missing_compiler_is_a_toolchain_error(monkeypatch):
+    from hilo_cli.errors import ToolchainError
+
+    monkeypatch.setenv("CC", "/no/such/cc")
+    with pytest.raises(ToolchainError, match="no command on PATH"):
+        compile_library(SOURCE, "f.c", "libf.so", ("-O2",))
 
 
 def test_native_target_is_part_of_the_key():
     """-march=native is keyed by what it resolves to on this machine (gcc's expanded -march=<cpu>), so a
     cache copied to another CPU is not reused there."""
-    ident = compiler_identity(shutil.which("gcc"), ("-O3", "-march=native"))
+    ident = compiler_identity((shutil.which("gcc"),), ("-O3", "-march=native"))
     assert "-march=native" in ident and any(w.startswith("-march=") and w != "-march=native" for w in ident.split())
-    assert cache_key(SOURCE, "gcc", ("-O3", "-march=native")) != cache_key(SOURCE, "gcc", ("-O3",))
+    assert cache_key(SOURCE, ("gcc",), ("-O3", "-march=native")) != cache_key(SOURCE, ("gcc",), ("-O3",))
 
 
 @pytest.mark.parametrize("spec,sets", [
@@ -55,3 +66,23 @@ def test_validate_compiles_nothing(tmp_path, monkeypatch, spec, sets):
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     assert not cache.exists() or not any(os.scandir(cache))
+
+
+def test_two_generated_solvers_of_one_spec_keep_their_own_warm_start(tmp_path, monkeypatch):
+    """The solver's working set lives in static variables: each CSolver loads a copy of its own, so
+    resetting one does not touch the other's warm start (same library, same process)."""
+    from hilo_cli.control.condensing import condense_controller
+    from hilo_cli.embedded.binding import load_generated
+    from hilo_cli.embedded.codegen import Settings
+    from hilo_cli.loop.problem import load_problem
+
+    monkeypatch.setenv("HILO_CACHE", str(tmp_path))
+    qp = condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
+    a, b = (load_generated(qp, "same", Settings(precision="double")) for _ in range(2))
+    x = [0.3, 0.0, 0.0]
+    a.init()
+    _, _, cold = a.solve(x)
+    _, _, warm = a.solve(x)  # the same state again: the kept working set is optimal at once
+    b.init()
+    _, _, warm_again = a.solve(x)
+    assert cold > 1 and warm == warm_again == 1

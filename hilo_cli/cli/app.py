@@ -2,7 +2,8 @@
 where errors become exit codes. Heavy modules (CasADi, matplotlib) are imported inside the commands that
 need them, so that `hilo --help` stays fast.
 
-Exit codes: 0 done; 1 the run failed (a solver or a board; results are written and marked failed);
+Exit codes: 0 done; 1 the run failed (a solver, the plant, a board or the C toolchain; once the loop ran, its
+results are written and marked failed);
 2 the spec is wrong (nothing run or written); 3 internal error (a bug in hilo: one line, the traceback in a
 file); 130 interrupted by Ctrl-C (the finished steps are written).
 """

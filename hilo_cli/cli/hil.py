@@ -30,33 +30,13 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
 
     Writes the files of hilo run plus hil.json (link statistics, round trips, board ticks and instructions, and
     the comparison with the exact MPC and with the host build of the same code) and plots/hil_vs_exact.png."""
-    import tempfile
-
     if (port is None) == (emulate is None):
         raise SpecError("give either --port URL or --emulate qemu|host")
     if emulate not in (None, "qemu", "host"):
         raise SpecError(f"--emulate is qemu or host, got '{emulate}'")
     problem = lmpc_problem(spec, set_ or [], "hilo hil")
-    from hilo_cli.hil.boards import INSTRUCTIONS_PER_TICK, HostBoard, QemuBoard, build_firmware, generate, open_port
-    from hilo_cli.hil.link import Link
-    from hilo_cli.hil.runner import run_hil
-
     out_dir = out if out is not None else Path("results") / f"{problem.spec.name}_hil"
-    with tempfile.TemporaryDirectory(prefix="hilo-board-") as tmp:
-        if emulate is None:
-            ser = open_port(port)
-            report = run_hil(problem, Link(ser, timeout, retries), out_dir, plots=plots, board=port)
-            ser.close()
-        else:
-            folder = build if build is not None else Path(tmp)
-            name = generate(problem, folder)
-            board = QemuBoard(build_firmware(folder, name)) if emulate == "qemu" else HostBoard(folder, name)
-            with board:
-                ser = open_port(board.url)
-                ipt = INSTRUCTIONS_PER_TICK if emulate == "qemu" else None
-                report = run_hil(problem, Link(ser, timeout, retries), out_dir, ipt, plots=plots,
-                                 board=f"emulated ({emulate})")
-                ser.close()
+    report = _run(problem, port, emulate, build, out_dir, timeout, retries, plots)
     r, res = report["report"], report["result"]
     ins = r["board_instructions"]
     exact = r["vs_exact_mpc"]
@@ -69,3 +49,42 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
     if not res.success:
         typer.echo(f"failed: {res.message or 'a board solve did not converge'}", err=True)
         raise typer.Exit(EXIT_RUN_FAILED)
+
+
+def _run(problem, port, emulate, build, out_dir: Path, timeout: float, retries: int, plots: bool) -> dict:
+    """The loop on the board at ``port``, or on an emulated one generated and built (in ``build``, else a
+    temporary folder)."""
+    import tempfile
+
+    from hilo_cli.hil.boards import (
+        INSTRUCTIONS_PER_TICK,
+        HostBoard,
+        QemuBoard,
+        build_firmware,
+        generate,
+        need_emulator,
+        open_port,
+    )
+    from hilo_cli.hil.link import Link
+    from hilo_cli.hil.runner import run_hil
+
+    if emulate is None:
+        ser = open_port(port)
+        try:
+            return run_hil(problem, Link(ser, timeout, retries), out_dir, plots=plots, board=port)
+        finally:
+            ser.close()
+    if emulate == "qemu":
+        need_emulator()  # before building: a missing toolchain is named with its package, not by make
+    with tempfile.TemporaryDirectory(prefix="hilo-board-") as tmp:
+        folder = build if build is not None else Path(tmp)
+        name = generate(problem, folder)
+        board = QemuBoard(build_firmware(folder, name)) if emulate == "qemu" else HostBoard(folder, name)
+        with board:
+            ser = open_port(board.url)
+            try:
+                ipt = INSTRUCTIONS_PER_TICK if emulate == "qemu" else None
+                return run_hil(problem, Link(ser, timeout, retries), out_dir, ipt, plots=plots,
+                               board=f"emulated ({emulate})")
+            finally:
+                ser.close()

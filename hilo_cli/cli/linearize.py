@@ -52,9 +52,8 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
 
 def point(m, at: list[str]):
     """(x, z, u): x0, z0 and zero inputs (clipped to their bounds), with the --at NAME=VALUE items set."""
-    import numpy as np
 
-    x, z, u = m.x0.copy(), m.z0.copy(), np.clip(np.zeros(m.nu), *m.bounds["u"])
+    x, z, u = m.x0.copy(), m.z0.copy(), m.u_rest
     for item in at:
         name, _, val = item.partition("=")
         try:

@@ -5,11 +5,12 @@ A kind is a ControllerKind subclass registered under a spec's controller type ('
 solver ('lmpc.generated': a backend that replaces the type's default for that solver), as the class or as
 "module:Class" (imported on first use, so a spec loads only the controller it names). It offers
 
-    prepare(spec, smap, model, files)       while the spec is loaded: the controller's model and objective
+    prepare(spec, smap, model, files, functions)   at load: the controller's model and objective
     from_problem(problem) -> Controller     the controller of a loaded problem, ready to solve
     check(problem)                          raises every SpecError that from_problem would, and builds
                                             nothing it need not (nothing is compiled)
     stage_costs(problem, res) -> array      its own stage cost along a closed loop, per step
+    constraint_violation(problem, res)      the worst violation of its own hard constraints along a loop
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ class Problem(Protocol):
     controller_model: Any  # NMPC's model: the plant's, with a path variable if any
     objective: Any  # NMPC's ControlObjective, else None
     files: Any  # the DataFiles of the spec
+    functions: Any  # the FunctionTable its equation strings may call
     sha256: str
 
 
@@ -54,7 +56,7 @@ class ControllerKind:
     """The defaults of a kind: no model or objective of its own, the check is to build the controller."""
 
     @classmethod
-    def prepare(cls, spec, smap, model, files):
+    def prepare(cls, spec, smap, model, files, functions):
         return model, None
 
     @classmethod
@@ -68,6 +70,11 @@ class ControllerKind:
     @classmethod
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:
         raise NotImplementedError
+
+    @classmethod
+    def constraint_violation(cls, problem: Problem, res) -> float:
+        """The worst violation of the controller's own hard constraints along a closed loop (beyond bounds)."""
+        return 0.0
 
 
 _KINDS: dict[str, type | str] = {
@@ -111,6 +118,12 @@ def check_controller(problem: Problem) -> None:
     c = problem.spec.controller
     if c is not None:
         kind_of(c).check(problem)
+
+
+def path_constraint_violation(problem: Problem, res) -> float:
+    """The worst violation of the controller's own hard constraints along the closed loop ``res``."""
+    c = problem.spec.controller
+    return 0.0 if c is None or res.steps == 0 else kind_of(c).constraint_violation(problem, res)
 
 
 def solver_message(err: Exception) -> str:

@@ -15,6 +15,10 @@ from hilo_cli.model.matrices import weight_matrix
 
 
 def set_point(ctrl, model: DynamicModel, smap: SourceMap) -> tuple[np.ndarray, np.ndarray]:
+    """(x_ref, u_ref) of a linear controller (zero where the spec names none)."""
+    if not model.nu:
+        raise SpecError(f"a {ctrl.type} controller needs a model with at least one input",
+                        smap.locate(("model", "inputs")), "model.inputs", hint="declare the inputs it acts on")
     xr, ur = np.zeros(model.nx), np.zeros(model.nu)
     for key, names, arr in (("x_ref", model.states, xr), ("u_ref", model.inputs, ur)):
         for name, v in getattr(ctrl, key).items():

@@ -12,6 +12,7 @@ from hilo_cli.control.base import ControllerKind, Problem, SolveInfo, solver_mes
 from hilo_cli.control.compiled_nmpc import compile_step, kkt_residuals
 from hilo_cli.control.nlp_options import solver_options
 from hilo_cli.errors import SpecError
+from hilo_cli.lang.functions import FunctionTable
 from hilo_cli.load.data_files import DataFiles
 from hilo_cli.load.source_map import SourceMap
 from hilo_cli.model.dynamic_model import DynamicModel
@@ -52,7 +53,7 @@ class NMPC(ControllerKind):
         self.internal = model.x0[self.plant_nx:].copy()  # the path variable's current value
 
     @classmethod
-    def prepare(cls, spec, smap: SourceMap, model: DynamicModel, files: DataFiles):
+    def prepare(cls, spec, smap: SourceMap, model: DynamicModel, files: DataFiles, functions: FunctionTable):
         """NMPC's model (the plant's, with the path variable of path following) and its objective."""
         ctrl = spec.controller
         if ctrl.free_dt is not None and model.time == "discrete":
@@ -69,8 +70,8 @@ class NMPC(ControllerKind):
                                 hint="set model.discretization.method to rk4")
         extra = clamp = None
         if ctrl.path is not None:
-            model, extra, clamp = augment(model, ctrl.path, smap)
-        return model, build_objective(ctrl, model, smap, files, extra, clamp)
+            model, extra, clamp = augment(model, ctrl.path, smap, functions.reserved())
+        return model, build_objective(ctrl, model, smap, files, extra, clamp, functions)
 
     @classmethod
     def from_problem(cls, problem: Problem, compile_step_function: bool = True) -> "NMPC":
@@ -87,16 +88,39 @@ class NMPC(ControllerKind):
         """The transcription and the solver instances, as a run sets them up, without compiling anything."""
         cls.from_problem(problem, compile_step_function=False)
 
-    @classmethod
-    def stage_costs(cls, problem: Problem, res) -> np.ndarray:
-        """The stage cost l along the closed loop (the path variable and its speed are the controller's own)."""
+    @staticmethod
+    def loop_in_own_variables(problem: Problem, res) -> tuple[np.ndarray, np.ndarray]:
+        """The closed loop's states x_0..x_{n-1} and inputs in the controller's variables: the plant's, with the
+        path variable and its speed of path following (recorded per step in res.extra) appended."""
         cm, m, n = problem.controller_model, problem.model, res.steps
-        X, U = res.X[:-1], res.U
+        X, U = res.X[:n], res.U
         if cm.nx > m.nx:
             X = np.column_stack([X] + [res.extra[name][:n] for name in cm.states[m.nx:]])
             U = np.column_stack([U] + [res.extra[name][:n] for name in cm.inputs[m.nu:]])
-        l = problem.objective.stage
-        return np.array([float(l(res.t[k], X[k], res.Z[k], U[k], cm.p_values, res.dt[k])) for k in range(n)])
+        return X, U
+
+    @classmethod
+    def stage_costs(cls, problem: Problem, res) -> np.ndarray:
+        """The stage cost l along the closed loop."""
+        X, U = cls.loop_in_own_variables(problem, res)
+        cm, l = problem.controller_model, problem.objective.stage
+        return np.array([float(l(res.t[k], X[k], res.Z[k], U[k], cm.p_values, res.dt[k])) for k in range(res.steps)])
+
+    @classmethod
+    def constraint_violation(cls, problem: Problem, res) -> float:
+        """The hard path constraints at the closed loop's steps (those with inputs from k = 0, the others from
+        k = 1, as in the transcription)."""
+        c = problem.objective.path
+        if not c.n:
+            return 0.0
+        X, U = cls.loop_in_own_variables(problem, res)
+        p, worst = problem.controller_model.p_values, 0.0
+        for k in range(res.steps):
+            g = np.array(c.fn(res.t[k], X[k], res.Z[k], U[k], p, res.dt[k])).ravel()
+            rows = (c.uses_input if k == 0 else np.ones(c.n, dtype=bool)) & ~c.soft
+            worst = max(worst, float(np.max(np.maximum(np.maximum(c.lb[rows] - g[rows], g[rows] - c.ub[rows]), 0.0),
+                                            initial=0.0)))
+        return worst
 
     def _guess(self, xc: np.ndarray, z0: np.ndarray):
         if self.prev is not None and self.warm_start:

@@ -10,6 +10,7 @@ import numpy as np
 
 from hilo_cli.control.base import ControllerKind, Problem, SolveInfo
 from hilo_cli.errors import SpecError, suggest
+from hilo_cli.lang.functions import BUILTINS, FunctionTable
 from hilo_cli.lang.located import check_at, parse_at
 from hilo_cli.lang.translate import to_casadi
 from hilo_cli.load.source_map import SourceMap
@@ -17,7 +18,7 @@ from hilo_cli.model.dynamic_model import DynamicModel
 
 
 class PIDController(ControllerKind):
-    def __init__(self, ctrl, model: DynamicModel, smap: SourceMap):
+    def __init__(self, ctrl, model: DynamicModel, smap: SourceMap, functions: FunctionTable = BUILTINS):
         self.c, self.dt = ctrl, model.dt
         measurable = model.states + model.outputs
         if ctrl.measure not in measurable:
@@ -33,9 +34,10 @@ class PIDController(ControllerKind):
         if isinstance(ctrl.setpoint, str):
             path = ("controller", "setpoint")
             node = parse_at(ctrl.setpoint, smap, path)
-            check_at(node, {"t": model.t, **{n: model.p[i] for i, n in enumerate(model.parameters)}}, smap, path,
-                     ctrl.setpoint, what="name (a set point may use t and parameters)")
-            expr = to_casadi(node, {"t": model.t, **{n: model.p[i] for i, n in enumerate(model.parameters)}})
+            env = {"t": model.t, **{n: model.p[i] for i, n in enumerate(model.parameters)}}
+            check_at(node, env, smap, path, ctrl.setpoint, what="name (a set point may use t and parameters)",
+                     functions=functions)
+            expr = to_casadi(node, env, functions)
             self.r = ca.Function("r", [model.t, model.p], [expr])
         else:
             value = float(ctrl.setpoint)
@@ -47,7 +49,7 @@ class PIDController(ControllerKind):
         self.umax = hi if ctrl.u_max is None else ctrl.u_max
         if self.umin > self.umax:
             raise SpecError("u_min is above u_max", smap.locate(("controller", "u_min")), "controller.u_min")
-        self.u_rest = np.clip(np.zeros(model.nu), *model.bounds["u"])
+        self.u_rest = model.u_rest
         self.model = model
         if ctrl.anti_windup == "back_calculation":
             ti = ctrl.kp / ctrl.ki if ctrl.ki else None
@@ -61,7 +63,7 @@ class PIDController(ControllerKind):
 
     @classmethod
     def from_problem(cls, problem: Problem) -> "PIDController":
-        return cls(problem.spec.controller, problem.model, problem.smap)
+        return cls(problem.spec.controller, problem.model, problem.smap, problem.functions)
 
     @classmethod
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:

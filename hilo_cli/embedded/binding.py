@@ -4,6 +4,8 @@ compile cache of toolchain.py) and called through ctypes: the same code that run
 from __future__ import annotations
 
 import ctypes
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +22,24 @@ def build_library(files: dict[str, str], name: str) -> Path:
     return compile_library(sources, f"{name}.c", f"lib{name}.so", (*STRICT, "-O2"))
 
 
+def private_copy(lib: Path) -> ctypes.CDLL:
+    """The library loaded from a copy of its own: the generated solver keeps its warm start in static
+    variables, and the same file loaded twice is one instance, so two solvers of one spec in one process (a
+    suite, a comparison) would share it. The copy is unlinked once loaded."""
+    fd, path = tempfile.mkstemp(prefix=lib.stem + "-", suffix=".so", dir=lib.parent)
+    try:
+        with os.fdopen(fd, "wb") as out:
+            out.write(lib.read_bytes())
+        return ctypes.CDLL(path)
+    finally:
+        os.unlink(path)
+
+
 class CSolver:
-    """One loaded generated solver: init(), solve(x) -> (U, status, iterations)."""
+    """One loaded generated solver, with a state of its own: init(), solve(x) -> (U, status, iterations)."""
 
     def __init__(self, lib: Path, name: str, nx: int, nv: int, precision: str):
-        self.so = ctypes.CDLL(str(lib))
+        self.so = private_copy(lib)
         self.real = ctypes.c_double if precision == "double" else ctypes.c_float
         self._solve = self.so[f"{name}_solve"]
         self._solve.restype = ctypes.c_int

@@ -1,8 +1,8 @@
-"""Writer: the folder `hilo codegen` emits. The solver (<name>.h/.c), the serial protocol
-(<name>_link.h/.c), a host board on standard input/output, a bare-metal Cortex-M4F firmware for the MPS2
-AN386 board (startup code, linker script, main), an Arduino sketch with copies of the same sources, a
-Makefile and a CMakeLists.txt. Everything is rendered from templates/ with StrictUndefined and is
-deterministic."""
+"""The files of the folder `hilo codegen` emits (rendered here, written by codegen.write): the solver
+(<name>.h/.c), the serial protocol (<name>_link.h/.c), a host board on standard input/output, a bare-metal
+Cortex-M4F firmware for the MPS2 AN386 board (startup code, linker script, main), an Arduino sketch with
+copies of the same sources, a Makefile and a CMakeLists.txt. Everything is rendered from templates/ with
+StrictUndefined and is deterministic."""
 
 from __future__ import annotations
 

@@ -1,11 +1,10 @@
 """The host C toolchain and hilo's compile cache: the one way hilo compiles C it generated (a compiled NMPC
 step, a generated linear-MPC solver) into a shared library and reuses it.
 
-A library is cached under ``cache_dir()/lib/<key>/``, the key a hash of the sources, the compiler, the flags
-and the target: the compiler's own account of what it will do (``cc <flags> -E -v``: its version, its
+A library is cached under ``cache_dir()/lib/<key>/``, the key a hash of the sources, the compiler, the flags,
+the libraries and the target: the compiler's own account of what it will do (``cc <flags> -E -v``: its version, its
 target triple and, for ``-march=native``, the instruction set that resolves to on this machine). So a
-library is never reused by a different compiler, for other flags or on another CPU. The library is built
-under a temporary name and renamed into place, so parallel runs never load a half-written file.
+library is never reused by a different compiler, for other flags or on another CPU.
 """
 
 from __future__ import annotations
@@ -13,8 +12,10 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import shlex
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 from hilo_cli.errors import ToolchainError
@@ -22,12 +23,18 @@ from hilo_cli.errors import ToolchainError
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 
 
-def c_compiler() -> str:
-    """$CC, else gcc, else cc."""
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
+def c_compiler() -> tuple[str, ...]:
+    """$CC (a command, split as a shell would: 'ccache gcc' works), else gcc, else cc."""
+    cc = os.environ.get("CC")
+    if cc:
+        argv = tuple(shlex.split(cc))
+        if argv and shutil.which(argv[0]):
+            return argv
+        raise ToolchainError(f"$CC is '{cc}', which is no command on PATH: unset CC or point it to a compiler")
+    found = shutil.which("gcc") or shutil.which("cc")
+    if found is None:
         raise ToolchainError("compiling generated C needs a C compiler (gcc or cc) on PATH, or $CC")
-    return cc
+    return (found,)
 
 
 def cache_dir() -> Path:
@@ -37,20 +44,28 @@ def cache_dir() -> Path:
     return Path(base)
 
 
+def _run(argv: list[str], **kw) -> subprocess.CompletedProcess:
+    try:
+        return subprocess.run(argv, capture_output=True, text=True, **kw)
+    except OSError as e:
+        raise ToolchainError(f"cannot run {argv[0]}: {e.strerror or e}") from None
+
+
 @functools.lru_cache(maxsize=None)
-def compiler_identity(cc: str, flags: tuple[str, ...]) -> str:
+def compiler_identity(cc: tuple[str, ...], flags: tuple[str, ...]) -> str:
     """What the compiler says it will do with these flags: version, target and expanded options."""
-    run = subprocess.run([cc, *flags, "-E", "-v", "-"], input="", capture_output=True, text=True)
+    run = _run([*cc, *flags, "-E", "-v", "-"], input="")
     if run.returncode != 0:
-        raise ToolchainError(f"the C compiler {cc} refused the flags {' '.join(flags)}:\n{run.stderr[-2000:]}")
-    return f"{shutil.which(cc) or cc}\n{run.stderr}"
+        raise ToolchainError(f"the C compiler {' '.join(cc)} refused the flags {' '.join(flags)}:\n"
+                             f"{run.stderr[-2000:]}")
+    return f"{shutil.which(cc[0]) or cc[0]} {' '.join(cc[1:])}\n{run.stderr}"
 
 
-def cache_key(sources: dict[str, str], cc: str, flags: tuple[str, ...]) -> str:
+def cache_key(sources: dict[str, str], cc: tuple[str, ...], flags: tuple[str, ...], libs: tuple[str, ...] = ()) -> str:
     h = hashlib.sha256()
     for name in sorted(sources):
         h.update(name.encode() + b"\0" + sources[name].encode() + b"\0")
-    h.update("\0".join(flags).encode() + b"\0")
+    h.update("\0".join(flags + ("--",) + libs).encode() + b"\0")
     h.update(compiler_identity(cc, flags).encode())
     return h.hexdigest()[:24]
 
@@ -58,19 +73,23 @@ def cache_key(sources: dict[str, str], cc: str, flags: tuple[str, ...]) -> str:
 def compile_library(sources: dict[str, str], main: str, lib_name: str, flags: tuple[str, ...],
                     libs: tuple[str, ...] = ("-lm",)) -> Path:
     """The shared library ``lib_name`` built from ``sources`` (file name -> text; ``main`` is compiled, the
-    others are its headers), from the cache when it was built before with the same key."""
+    others are its headers), from the cache when it was built before with the same key. Each build happens
+    in a folder of its own; only the finished library and a copy of its sources are renamed into the key's
+    folder, so parallel runs never see half of either."""
     cc = c_compiler()
     flags = tuple(flags) + ("-fPIC", "-shared")
-    folder = cache_dir() / "lib" / cache_key(sources, cc, flags)
+    folder = cache_dir() / "lib" / cache_key(sources, cc, flags, libs)
     lib = folder / lib_name
     if lib.exists():
         return lib
     folder.mkdir(parents=True, exist_ok=True)
-    for name, text in sources.items():
-        (folder / name).write_text(text, encoding="utf-8")
-    part = folder / f"{lib_name}.{os.getpid()}.part"
-    run = subprocess.run([cc, *flags, str(folder / main), "-o", str(part), *libs], capture_output=True, text=True)
-    if run.returncode != 0:
-        raise ToolchainError(f"compiling {main} with {cc} failed:\n{run.stderr[-2000:]}")
-    os.replace(part, lib)
+    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
+        for name, text in sources.items():
+            Path(tmp, name).write_text(text, encoding="utf-8")
+        run = _run([*cc, *flags, str(Path(tmp, main)), "-o", str(Path(tmp, lib_name)), *libs])
+        if run.returncode != 0:
+            raise ToolchainError(f"compiling {main} with {' '.join(cc)} failed:\n{run.stderr[-2000:]}")
+        for name in sources:  # for whoever wants to read what was compiled
+            os.replace(Path(tmp, name), folder / name)
+        os.replace(Path(tmp, lib_name), lib)
     return lib

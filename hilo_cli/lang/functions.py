@@ -83,4 +83,3 @@ BUILTINS = FunctionTable([
     Function("min", 2, None, _fold(ca.fmin)), Function("max", 2, None, _fold(ca.fmax)),
     _unary("sign", ca.sign), Function("if_else", 3, 3, ca.if_else),
 ])
-RESERVED = BUILTINS.reserved()

@@ -1,4 +1,4 @@
-"""The equation language: a tokenizer and a recursive-descent parser from strings to a small AST.
+"""The equation language's recursive-descent parser: tokens (tokenizer.py) to a small AST (nodes.py).
 
 Nothing here evaluates anything (translate.py turns the AST into CasADi expressions) or knows which names
 exist (functions.py, translate.py check them).

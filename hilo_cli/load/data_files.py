@@ -49,8 +49,11 @@ def resolve(name: str, base_dir: Path, smap: SourceMap, path: tuple) -> Path:
     if p.is_absolute():
         raise SpecError(f"'{name}' is an absolute path; data paths are relative to the spec's folder", loc, where,
                         hint="put the file next to the spec (or in a folder below it)")
-    root = base_dir.resolve()
-    full = (root / p).resolve()
+    try:
+        root = base_dir.resolve()
+        full = (root / p).resolve()
+    except (OSError, RuntimeError, ValueError) as e:  # a loop of symbolic links, a NUL byte, a name too long
+        raise SpecError(f"'{name[:80]}' is no usable path ({e})", loc, where) from None
     try:
         full.relative_to(root)
     except ValueError:
@@ -97,7 +100,8 @@ def _read_csv(full: Path) -> Table:
         raise _Bad(f"line {i}: {len(r)} values for {len(columns)} columns")
     if len(widths) > 1:
         raise _Bad("rows must all have the same, non-zero number of columns")
-    values = np.array([[_number(c, f"line {i}") for c in r] for i, r in rows], dtype=float).reshape(len(rows), -1)
+    width = len(columns) if columns is not None else len(rows[0][1])
+    values = np.array([[_number(c, f"line {i}") for c in r] for i, r in rows], dtype=float).reshape(len(rows), width)
     return Table(columns, values)
 
 

@@ -199,19 +199,31 @@ def parse_text(text: str, file: str, json_mode: bool = False) -> tuple[Any, Sour
     return data, smap
 
 
-def load_file(path: str | Path) -> tuple[Any, SourceMap]:
-    """Read and parse a spec file; the format is chosen by the extension (.json, else YAML)."""
+def load_bytes(path: str | Path) -> tuple[Any, SourceMap, bytes]:
+    """Read and parse a spec file (the format by the extension: .json, else YAML); also the bytes read, so
+    that what is hashed is what was parsed."""
     p = Path(path)
     shown = str(path)
-    if not p.exists():
-        raise SpecError("no such file", Location(shown), hint="check the path of the spec")
-    if not p.is_file():
-        raise SpecError("not a file", Location(shown))
-    size = p.stat().st_size
-    if size > MAX_FILE_BYTES:
-        raise SpecError(f"the file is {size} bytes; a spec may be at most {MAX_FILE_BYTES}", Location(shown))
     try:
-        text = p.read_text(encoding="utf-8")
+        if not p.exists():
+            raise SpecError("no such file", Location(shown), hint="check the path of the spec")
+        if not p.is_file():
+            raise SpecError("not a file", Location(shown))
+        size = p.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise SpecError(f"the file is {size} bytes; a spec may be at most {MAX_FILE_BYTES}", Location(shown))
+        raw = p.read_bytes()
+    except OSError as e:
+        raise SpecError(f"cannot read the spec: {e.strerror or e}", Location(shown)) from None
+    try:
+        text = raw.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
     except UnicodeDecodeError as e:
         raise SpecError(f"not UTF-8 text (byte {e.start})", Location(shown)) from None
-    return parse_text(text, shown, json_mode=p.suffix.lower() == ".json")
+    data, smap = parse_text(text, shown, json_mode=p.suffix.lower() == ".json")
+    return data, smap, raw
+
+
+def load_file(path: str | Path) -> tuple[Any, SourceMap]:
+    """Read and parse a spec file; the format is chosen by the extension (.json, else YAML)."""
+    data, smap, _ = load_bytes(path)
+    return data, smap

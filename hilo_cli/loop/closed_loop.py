@@ -11,7 +11,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from hilo_cli.control.base import SolveInfo, build_controller
+from hilo_cli.control.base import SolveInfo, build_controller, solver_message
 from hilo_cli.loop.problem import Problem
 from hilo_cli.model.plant import Plant
 from hilo_cli.ocp.constraints import DT
@@ -136,13 +136,17 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
     setup = time.perf_counter() - t_setup
     ref_names, ref_fn = _reference_fn(problem)
     x = m.x0.copy()
-    u_idle = np.clip(np.zeros(m.nu), *m.bounds["u"])
-    z = plant.consistent_z(x, u_idle, 0.0) if m.nz else np.zeros(0)
-    trace = _Trace(x, z)
+    u_idle = m.u_rest
     status, message = "completed", ""
+    try:
+        z = plant.consistent_z(x, u_idle, 0.0) if m.nz else np.zeros(0)
+    except RuntimeError as e:  # CasADi's rootfinder: no algebraic state consistent with x0
+        z, status = m.z0.copy(), "simulation_failure"
+        message = f"no algebraic variables consistent with the initial state: {solver_message(e)}"
+    trace = _Trace(x, z)
     t = 0.0
     try:
-        for k in range(sim.steps):
+        for k in range(sim.steps if status == "completed" else 0):
             info = None
             if controller is not None:
                 u, info = controller.solve(x, t, z)
@@ -159,7 +163,12 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
             if ref_fn is not None:
                 theta = [info.extra[n] for n in problem.controller_model.states[m.nx:]] if info else []
                 ref = np.array(ref_fn(t, theta, m.p_values)).ravel()
-            x = plant.step(x, u, t, dt)
+            try:
+                x = plant.step(x, u, t, dt)
+            except RuntimeError as e:  # CasADi's integrators raise when they fail (a blow-up, a singular DAE)
+                status = "simulation_failure"
+                message = f"the plant's simulation failed in step {k}: {solver_message(e)}"
+                break
             trace.add(k, info, u, y, ref, x, plant.z.copy() if m.nz else np.zeros(0), dt)
             t = t + dt if info is not None and info.dt is not None else (k + 1) * m.dt
             if not np.all(np.isfinite(x)):

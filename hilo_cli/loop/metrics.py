@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hilo_cli.control.base import stage_costs
+from hilo_cli.control.base import path_constraint_violation, stage_costs
 from hilo_cli.loop.closed_loop import LoopResult
 from hilo_cli.loop.problem import Problem
 
@@ -18,7 +18,8 @@ def closed_loop_cost(problem: Problem, res: LoopResult) -> float:
 
 
 def constraint_violation(problem: Problem, res: LoopResult) -> float:
-    """The largest amount by which the closed loop violates a bound or a hard path constraint (0 if none)."""
+    """The largest amount by which the closed loop violates a bound (states at t_1..t_n, inputs, algebraic
+    variables) or a hard constraint of its controller (0 if none)."""
     m = problem.model
     worst = 0.0
 
@@ -32,15 +33,4 @@ def constraint_violation(problem: Problem, res: LoopResult) -> float:
     worst = max(worst, over(res.U, *m.bounds["u"]), over(res.X[1:], *m.bounds["x"]))
     if m.nz:
         worst = max(worst, over(res.Z[1:], *m.bounds["z"]))
-    obj = problem.objective
-    if obj is not None and obj.path.n:
-        cm = problem.controller_model
-        for k in range(res.steps):
-            xk, uk = res.X[k], res.U[k]
-            if cm.nx > m.nx:
-                xk = np.concatenate([xk, [res.extra[n][k] for n in cm.states[m.nx:]]])
-                uk = np.concatenate([uk, [res.extra[n][k] for n in cm.inputs[m.nu:]]])
-            g = np.array(obj.path.fn(res.t[k], xk, res.Z[k], uk, m.p_values, res.dt[k])).ravel()
-            rows = (obj.path.uses_input if k == 0 else np.ones(obj.path.n, dtype=bool)) & ~obj.path.soft
-            worst = max(worst, over(g[rows], obj.path.lb[rows], obj.path.ub[rows]))
-    return worst
+    return max(worst, path_constraint_violation(problem, res))

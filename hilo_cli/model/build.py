@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from hilo_cli.errors import ParseError, SpecError, dotted, suggest
-from hilo_cli.lang.functions import RESERVED, TIME
+from hilo_cli.lang.functions import BUILTINS, TIME, FunctionTable
 from hilo_cli.lang.located import check_at, located, parse_at
 from hilo_cli.lang.nodes import Statement, names_in
 from hilo_cli.lang.parser import parse_program
@@ -22,13 +22,13 @@ from hilo_cli.model.matrices import model_matrix, to_array
 from hilo_cli.spec.model import Model as ModelSpec
 
 
-def _check_declarations(spec: ModelSpec, smap: SourceMap) -> dict:
+def _check_declarations(spec: ModelSpec, smap: SourceMap, reserved: set) -> dict:
     """Every declared name once, none reserved; returns name -> kind."""
     kinds: dict[str, str] = {}
     for section in ("states", "inputs", "algebraic", "parameters", "outputs"):
         for name in getattr(spec, section):
             path = ("model", section, name)
-            if name in RESERVED or name == "dt":
+            if name in reserved or name == "dt":
                 raise SpecError(f"'{name}' is reserved (a function, a constant or time) and cannot be "
                                 f"declared", smap.locate(path, key=True), dotted(path), hint="choose another name")
             if name in kinds:
@@ -113,18 +113,20 @@ def _bounds(spec: ModelSpec, smap: SourceMap, key: str) -> tuple[np.ndarray, np.
     return lb, ub
 
 
-def _outputs(spec: ModelSpec, smap: SourceMap, env: dict, defs: dict):
+def _outputs(spec: ModelSpec, smap: SourceMap, env: dict, defs: dict, functions: FunctionTable):
     h_list = []
     for name, out in spec.outputs.items():
         path = ("model", "outputs", name, "expr")
         node = parse_at(out.expr, smap, path)
-        check_at(node, set(env) | set(defs), smap, path, out.expr)
-        h_list.append(to_casadi(node, {**env, **defs}))
+        check_at(node, set(env) | set(defs), smap, path, out.expr, functions=functions)
+        h_list.append(to_casadi(node, {**env, **defs}, functions))
     return ca.vertcat(*h_list) if h_list else ca.SX(0, 1)
 
 
-def build_model(spec: ModelSpec, smap: SourceMap, files: DataFiles) -> DynamicModel:
-    kinds = _check_declarations(spec, smap)
+def build_model(spec: ModelSpec, smap: SourceMap, files: DataFiles,
+                functions: FunctionTable = BUILTINS) -> DynamicModel:
+    """The model section in CasADi form; equation strings may call the names of ``functions``."""
+    kinds = _check_declarations(spec, smap, functions.reserved())
     _check_structure(spec, smap)
     states, inputs = list(spec.states), list(spec.inputs)
     algebraic, params = list(spec.algebraic), list(spec.parameters)
@@ -144,8 +146,8 @@ def build_model(spec: ModelSpec, smap: SourceMap, files: DataFiles) -> DynamicMo
         f, h, outputs = _linear(spec, smap, files, x, u, outputs)
         g = ca.SX(0, 1)
     else:
-        f, g = _nonlinear(spec, smap, kinds, states, algebraic, env, defs)
-        h = _outputs(spec, smap, env, defs)
+        f, g = _nonlinear(spec, smap, kinds, states, algebraic, env, defs, functions)
+        h = _outputs(spec, smap, env, defs, functions)
     meta = {}
     for section in ("states", "inputs", "algebraic", "outputs"):
         for n, v in getattr(spec, section).items():
@@ -162,7 +164,7 @@ def build_model(spec: ModelSpec, smap: SourceMap, files: DataFiles) -> DynamicMo
         meta=meta, discretization=spec.discretization, time_variant=bool(ca.depends_on(ca.vertcat(f, g, h), t)))
 
 
-def _sort_statements(spec, smap, kinds, states):
+def _sort_statements(spec, smap, kinds, states, reserved: set):
     """The statements by kind: the equation of each state, the algebraic ones, the definitions by name."""
     stmts = _statements(spec, smap)
     want = "ode" if spec.time == "continuous" else "update"
@@ -196,7 +198,7 @@ def _sort_statements(spec, smap, kinds, states):
                                 where, dotted(path),
                                 hint="an equation for a state is written 'd" + name + "/dt = ...'"
                                 if kinds[name] == "states" else None)
-            if name in RESERVED or name == "dt":
+            if name in reserved or name == "dt":
                 raise SpecError(f"'{name}' is reserved and cannot be defined", where, dotted(path))
             if name in def_stmts:
                 raise SpecError(f"'{name}' is defined twice", where, dotted(path))
@@ -204,8 +206,8 @@ def _sort_statements(spec, smap, kinds, states):
     return rhs_of, algs, def_stmts
 
 
-def _nonlinear(spec, smap, kinds, states, algebraic, env, defs):
-    rhs_of, algs, def_stmts = _sort_statements(spec, smap, kinds, states)
+def _nonlinear(spec, smap, kinds, states, algebraic, env, defs, functions: FunctionTable):
+    rhs_of, algs, def_stmts = _sort_statements(spec, smap, kinds, states, functions.reserved())
     missing = [s for s in states if s not in rhs_of]
     if missing:
         form = "d{0}/dt = ..." if spec.time == "continuous" else "{0}(k+1) = ..."
@@ -219,12 +221,12 @@ def _nonlinear(spec, smap, kinds, states, algebraic, env, defs):
                         hint="a semi-explicit DAE has one algebraic equation per algebraic variable")
     known = set(env) | set(def_stmts)
     for stmt, path, text in list(def_stmts.values()) + list(rhs_of.values()) + algs:
-        check_at(stmt.rhs, known, smap, path, text)
+        check_at(stmt.rhs, known, smap, path, text, functions=functions)
     for name in _sort_definitions(def_stmts, smap):
-        defs[name] = to_casadi(def_stmts[name][0].rhs, {**env, **defs})
+        defs[name] = to_casadi(def_stmts[name][0].rhs, {**env, **defs}, functions)
     full = {**env, **defs}
-    f = ca.vertcat(*[to_casadi(rhs_of[s][0].rhs, full) for s in states])
-    g = ca.vertcat(*[to_casadi(a[0].rhs, full) for a in algs]) if algs else ca.SX(0, 1)
+    f = ca.vertcat(*[to_casadi(rhs_of[s][0].rhs, full, functions) for s in states])
+    g = ca.vertcat(*[to_casadi(a[0].rhs, full, functions) for a in algs]) if algs else ca.SX(0, 1)
     for zname in algebraic:
         if not ca.depends_on(g, env[zname]):
             raise SpecError(f"algebraic variable '{zname}' appears in no '0 = ...' equation",

@@ -56,6 +56,11 @@ class DynamicModel:
     def np_(self) -> int:
         return len(self.parameters)
 
+    @property
+    def u_rest(self) -> np.ndarray:
+        """The input at rest: zero, clipped into the input bounds (no controller, a PID's other inputs)."""
+        return np.clip(np.zeros(self.nu), *self.bounds["u"])
+
     def env(self) -> dict:
         """Every name a cost or constraint expression may use, mapped to its expression."""
         env: dict = {TIME: self.t}

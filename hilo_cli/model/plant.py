@@ -23,9 +23,9 @@ def plant_integrator(model: DynamicModel, integrator: str) -> str:
     return integrator
 
 
-def plant_parameters(model: DynamicModel, simulation, smap: SourceMap) -> np.ndarray:
-    """The plant's parameter values: the model's, with simulation.parameters in their place (checked here,
-    with everything else of the simulation section that the model decides)."""
+def check_simulation(model: DynamicModel, simulation, smap: SourceMap) -> np.ndarray:
+    """Checks the spec's simulation section against the model (the integrator, the parameter names) and
+    returns the plant's parameter values: the model's, with simulation.parameters in their place."""
     try:
         plant_integrator(model, simulation.integrator)
     except ValueError as e:
@@ -66,7 +66,8 @@ class Plant:
         if m.nz:
             dae["z"] = m.z
             dae["alg"] = ca.substitute(m.g, m.t, t0 + tau * dt)
-        opts = {"abstol": abstol, "reltol": reltol, "max_num_steps": 100000}
+        # an integration that blows up is reported once, as a failed run, not as a warning per evaluation
+        opts = {"abstol": abstol, "reltol": reltol, "max_num_steps": 100000, "show_eval_warnings": False}
         intg = ca.integrator("plant", name, dae, 0.0, 1.0, opts)
         x, zg, u, p = ca.MX.sym("x", m.nx), ca.MX.sym("zg", m.nz), ca.MX.sym("u", m.nu), ca.MX.sym("p", m.np_)
         t, h = ca.MX.sym("t0"), ca.MX.sym("dt")

@@ -9,6 +9,7 @@ import casadi as ca
 import numpy as np
 
 from hilo_cli.errors import SpecError, dotted
+from hilo_cli.lang.functions import BUILTINS, FunctionTable
 from hilo_cli.lang.located import check_at, parse_at
 from hilo_cli.lang.nodes import Compare, Num
 from hilo_cli.lang.translate import to_casadi
@@ -47,8 +48,8 @@ class Constraints:
         return len(self.lb)
 
 
-def build_constraints(items, model: DynamicModel, env: dict, smap: SourceMap, path: tuple,
-                      terminal: bool) -> Constraints:
+def build_constraints(items, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, terminal: bool,
+                      functions: FunctionTable = BUILTINS) -> Constraints:
     """The rows of a constraints list; a chained comparison gives a row per comparison."""
     rows, lbs, ubs, uses, shown, soft = [], [], [], [], [], []
     for i, item in enumerate(items):
@@ -58,8 +59,8 @@ def build_constraints(items, model: DynamicModel, env: dict, smap: SourceMap, pa
         if not isinstance(node, Compare):
             raise SpecError("a constraint is a comparison such as 'x <= 1', 'a*v >= -2' or '-1 <= x <= 1'",
                             smap.locate(p), dotted(p))
-        check_at(node, env, smap, p, text)
-        vals = [to_casadi(o, env) for o in node.operands]
+        check_at(node, env, smap, p, text, functions=functions)
+        vals = [to_casadi(o, env, functions) for o in node.operands]
         for op, a, b, na, nb in zip(node.ops, vals, vals[1:], node.operands, node.operands[1:]):
             if op in ("<", ">"):
                 op = op + "="  # strict and non-strict are the same for a numerical solver

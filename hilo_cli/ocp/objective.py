@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import casadi as ca
 
 from hilo_cli.errors import SpecError, dotted, suggest
+from hilo_cli.lang.functions import BUILTINS, FunctionTable
 from hilo_cli.lang.located import check_at, parse_at
 from hilo_cli.lang.translate import to_casadi
 from hilo_cli.load.data_files import DataFiles
@@ -32,12 +33,12 @@ class ControlObjective:
 
 
 def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, files: DataFiles,
-          references: dict | None = None):
+          functions: FunctionTable, references: dict | None = None):
     if term.expr is not None:
         p = path + ("expr",)
         node = parse_at(term.expr, smap, p)
-        check_at(node, env, smap, p, term.expr)
-        return to_casadi(node, env)
+        check_at(node, env, smap, p, term.expr, functions=functions)
+        return to_casadi(node, env, functions)
     names = [term.var] if term.var is not None else list(term.vars)
     key = "var" if term.var is not None else "vars"
     exprs = []
@@ -57,8 +58,8 @@ def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, fi
         rp = path + (("ref", i) if isinstance(term.ref, list) else ("ref",))
         if isinstance(r, str):
             node = parse_at(r, smap, rp)
-            check_at(node, env, smap, rp, r)
-            ref_exprs.append(to_casadi(node, env))
+            check_at(node, env, smap, rp, r, functions=functions)
+            ref_exprs.append(to_casadi(node, env, functions))
         elif isinstance(r, dict):
             ref_exprs.append(table_reference(r, env, smap, rp, files))
         else:
@@ -71,10 +72,10 @@ def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, fi
     return ca.bilin(ca.DM(W), e, e)
 
 
-def _cost(terms, model, env, smap, path, files, terminal: bool, references: dict | None = None):
+def _cost(terms, model, env, smap, path, files, functions, terminal: bool, references: dict | None = None):
     total = ca.SX(0)
     for i, term in enumerate(terms):
-        expr = _term(term, model, env, smap, path + (i,), files, references)
+        expr = _term(term, model, env, smap, path + (i,), files, functions, references)
         if terminal and model.nu and ca.depends_on(expr, model.u):
             raise SpecError("a terminal cost cannot depend on inputs (there is no input at the end of the horizon)",
                             smap.locate(path + (i,)), dotted(path + (i,)), hint="move the term to stage_cost")
@@ -82,8 +83,8 @@ def _cost(terms, model, env, smap, path, files, terminal: bool, references: dict
     return total
 
 
-def build_objective(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles,
-                    extra_stage_cost=None, clamp=None) -> ControlObjective:
+def build_objective(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles, extra_stage_cost=None,
+                    clamp=None, functions: FunctionTable = BUILTINS) -> ControlObjective:
     """``clamp`` = (symbol, expression): what costs and constraints see instead of the symbol (the path
     variable held at the end of the path)."""
     env = model.env()
@@ -91,18 +92,20 @@ def build_objective(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles
         env = {k: ca.substitute(ca.SX(v), clamp[0], clamp[1]) for k, v in env.items()}
     stage_env = {**env, "dt": DT}
     references: dict = {}
-    l = _cost(ctrl.stage_cost, model, stage_env, smap, ("controller", "stage_cost"), files, False, references)
+    l = _cost(ctrl.stage_cost, model, stage_env, smap, ("controller", "stage_cost"), files, functions, False,
+              references)
     if extra_stage_cost is not None:
         l = l + extra_stage_cost
-    e = _cost(ctrl.terminal_cost, model, env, smap, ("controller", "terminal_cost"), files, True)
+    e = _cost(ctrl.terminal_cost, model, env, smap, ("controller", "terminal_cost"), files, functions, True)
     if not ctrl.stage_cost and not ctrl.terminal_cost:
         raise SpecError("the controller has no cost", smap.locate(("controller",)), "controller",
                         hint="add stage_cost: [{var: ..., ref: ..., weight: ...}]")
     return ControlObjective(
         stage=ca.Function("l", stage_args(model), [l]),
         terminal=ca.Function("e", stage_args(model, with_u=False), [e]),
-        path=build_constraints(ctrl.constraints, model, stage_env, smap, ("controller", "constraints"), False),
+        path=build_constraints(ctrl.constraints, model, stage_env, smap, ("controller", "constraints"), False,
+                               functions),
         final=build_constraints(ctrl.terminal_constraints, model, env, smap, ("controller", "terminal_constraints"),
-                           True),
+                                True, functions),
         references=references,
     )

@@ -19,11 +19,16 @@ from hilo_cli.load.source_map import SourceMap
 from hilo_cli.model.dynamic_model import DynamicModel
 
 
-def augment(model: DynamicModel, path, smap: SourceMap) -> tuple[DynamicModel, ca.SX, tuple | None]:
-    """The augmented model, the extra stage cost (in its symbols) and the clamp of theta at the end."""
+def augment(model: DynamicModel, path, smap: SourceMap, reserved: set) -> tuple[DynamicModel, ca.SX, tuple | None]:
+    """The augmented model, the extra stage cost (in its symbols) and the clamp of theta at the end;
+    ``reserved``: the names no variable may take (time, constants, callables)."""
     name = path.name
     speed = f"{name}_speed"
     where = smap.locate(("controller", "path", "name"))
+    if name in reserved or name == "dt":
+        raise SpecError(f"'{name}' is reserved (time, a constant or a function) and cannot name the path variable",
+                        where, "controller.path.name",
+                        hint="keep the default theta, or choose another name")
     taken = set(model.states) | set(model.inputs) | set(model.algebraic) | set(model.parameters) \
         | set(model.outputs) | set(model.defs)
     for n in (name, speed):

@@ -1,5 +1,5 @@
-"""Reference tables: a CSV column interpolated linearly over time or the path variable, as a CasADi
-expression (exact piecewise-linear, held constant beyond the ends of the table)."""
+"""Reference tables: a column of a data file (CSV with a header, or NPZ) interpolated linearly over time or
+the path variable, as a CasADi expression (exact piecewise-linear, held constant beyond the ends of the table)."""
 
 from __future__ import annotations
 

@@ -160,7 +160,7 @@ class Transcription:
 
     def initial_guess(self, x0: np.ndarray, z0: np.ndarray) -> np.ndarray:
         m = self.model
-        vals = {"x": x0, "z": z0, "u": np.clip(np.zeros(m.nu), *m.bounds["u"])}
+        vals = {"x": x0, "z": z0, "u": m.u_rest}
         if self.collocation is not None:
             vals["v"] = np.array(self.collocation.guess(x0, z0)).ravel()
         out = np.zeros(len(self.w.labels))

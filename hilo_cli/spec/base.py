@@ -6,7 +6,7 @@ import math
 import re
 from typing import Annotated, Any
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, WithJsonSchema
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, WithJsonSchema
 from pydantic_core import PydanticCustomError
 
 NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
@@ -169,6 +169,9 @@ def check_name(v: Any) -> str:
         raise PydanticCustomError("name", "expected a name (letters, digits and _, not starting with a digit), "
                                   "got {got}", {"got": repr(v)})
     return v
+
+
+Name = Annotated[str, AfterValidator(check_name)]
 
 
 def none_to_empty(v: Any) -> Any:

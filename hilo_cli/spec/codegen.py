@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
+from pydantic_core import PydanticCustomError
 
 from hilo_cli.spec.base import Strict
 
@@ -21,8 +22,17 @@ class Codegen(Strict):
         "single", description="Floating-point type of the generated code: single (float, the Cortex-M4F's FPU) or "
                               "double. Default: single.")
     name: str | None = Field(None, pattern=r"^[A-Za-z_][A-Za-z0-9_]{0,40}$",
-                             description="C prefix of the generated functions and files. Default: the spec's "
-                                         "name with other characters turned into '_'.")
+                             description="C prefix of the generated functions and files (not host_board, the host "
+                                         "board's own file). Default: the spec's name with other characters "
+                                         "turned into '_'.")
+
+    @field_validator("name")
+    @classmethod
+    def _not_a_project_file(cls, v):
+        if v == "host_board":
+            raise PydanticCustomError("codegen", "the name host_board would overwrite the host board's "
+                                      "host_board.c; choose another", {})
+        return v
     max_iter: int | None = Field(None, ge=1, le=100000, description="dual_active_set: the iteration bound "
                                  "(working-set changes). Default: 4 N n_u.")
     tol: float | None = Field(None, gt=0, description="Primal tolerance: dual_active_set stops when no constraint "

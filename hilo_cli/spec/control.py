@@ -7,15 +7,15 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import BeforeValidator, Field, ValidationInfo, WithJsonSchema, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
-from hilo_cli.spec.base import MATRIX_SCHEMA, DataField, Matrix, Refs, Strict, check_expr_or_number, check_matrix
+from hilo_cli.spec.base import MATRIX_SCHEMA, DataField, Matrix, Name, Refs, Strict, check_expr_or_number, check_matrix
 
 
 class CostTerm(Strict):
     """One term of a cost: a weighted squared deviation of variables from references, or an expression."""
 
     var: str | None = Field(None, description="One state, input, output or intermediate name.")
-    vars: list[str] | None = Field(None, description="Several names, weighted together (weight may then be a "
-                                   "full matrix).")
+    vars: list[str] | None = Field(None, min_length=1, description="Several names, weighted together (weight "
+                                   "may then be a full matrix).")
     ref: Refs = Field(0.0, description="Reference: a number, an expression of time t, parameters or the path "
                                        "variable (e.g. '30 - 14*cos(t)'), or a table {table: file.csv, column: "
                                        "name, over: t}; per variable, a list. Default: 0.")
@@ -109,7 +109,8 @@ class Solver(Strict):
 class PathVariable(Strict):
     """A virtual path state theta with dtheta/dt = speed, chosen by the controller (path following)."""
 
-    name: str = Field("theta", description="Name of the path variable, usable in references. Default: theta.")
+    name: Name = Field("theta", description="Name of the path variable, usable in references (not t, dt or a "
+                                            "function's name). Default: theta.")
     start: float = Field(0.0, description="Value at the start of the run. Default: 0.")
     end: float | None = Field(None, description="The end of the path: beyond it references hold their value "
                                                 "at end (the path variable itself runs on). "

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BeforeValidator, Field
+from pydantic import BeforeValidator, Field
 
-from hilo_cli.spec.base import Equations, Matrix, Strict, check_name, none_to_empty
-
-Name = Annotated[str, AfterValidator(check_name)]
+from hilo_cli.spec.base import Equations, Matrix, Name, Strict, none_to_empty
 
 
 class Variable(Strict):

@@ -101,6 +101,10 @@ def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
         shown = repr(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
                                                                     else "a list")
         return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), dotted(loc))
+    if typ == "too_short":
+        n = err.get("ctx", {}).get("min_length", 1)
+        return SpecError(f"expected at least {n} item{'s' if n != 1 else ''}, got {len(got) if got else 'none'}",
+                         smap.locate(loc), dotted(loc))
     if typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "string_pattern_mismatch",
                "string_too_long"):
         return SpecError(f"{err['msg'].lower()}, got {got!r}", smap.locate(loc), dotted(loc))
