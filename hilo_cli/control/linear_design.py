@@ -30,7 +30,7 @@ def set_point(ctrl, model: DynamicModel, smap: SourceMap) -> tuple[np.ndarray, n
     return xr, ur
 
 
-def discrete_linear(model: DynamicModel, xr, ur, smap: SourceMap, kind: str = "discrete"):
+def linear_about(model: DynamicModel, xr, ur, smap: SourceMap, kind: str = "discrete"):
     """(A, B, c) of the model about (xr, ur) in deviation variables: dx+ = A dx + B du + c (discrete) or
     dx' = A dx + B du + c (continuous, with kind='continuous'). c is zero at an equilibrium."""
     if model.nz:

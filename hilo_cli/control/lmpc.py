@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from hilo_cli.control.base import ControllerKind, Problem, SolveInfo, solver_message
-from hilo_cli.control.linear_design import discrete_linear, quadratic_stage_costs, riccati_gain, set_point, weights
+from hilo_cli.control.linear_design import linear_about, quadratic_stage_costs, riccati_gain, set_point, weights
 from hilo_cli.control.qp_options import qp_options
 from hilo_cli.errors import SpecError
 from hilo_cli.model.matrices import weight_matrix
@@ -53,7 +53,7 @@ def linear_mpc_data(problem: Problem) -> LinearMPCData:
     """The lmpc controller of a problem: its model linearized and sampled at the set point, its weights."""
     ctrl, model, smap, files = problem.spec.controller, problem.model, problem.smap, problem.files
     xr, ur = set_point(ctrl, model, smap)
-    A, B, c = discrete_linear(model, xr, ur, smap, "discrete")
+    A, B, c = linear_about(model, xr, ur, smap, "discrete")
     Q, R = weights(ctrl, model, smap, files)
     if isinstance(ctrl.P, str):
         _, P = riccati_gain(A, B, Q, R, "discrete", smap)

@@ -9,8 +9,8 @@ import numpy as np
 
 from hilo_cli.control.base import ControllerKind, Problem, SolveInfo
 from hilo_cli.control.linear_design import (
-    discrete_linear,
     finite_horizon_gains,
+    linear_about,
     quadratic_stage_costs,
     riccati_gain,
     set_point,
@@ -28,7 +28,7 @@ class LQRController(ControllerKind):
         self.xr, self.ur = set_point(ctrl, model, smap)
         Q, R = weights(ctrl, model, smap, files)
         if ctrl.horizon is None:
-            A, B, _ = discrete_linear(model, self.xr, self.ur, smap, ctrl.riccati)
+            A, B, _ = linear_about(model, self.xr, self.ur, smap, ctrl.riccati)
             self.K, self.P = riccati_gain(A, B, Q, R, ctrl.riccati, smap)
             self.gains = None
         else:
@@ -39,7 +39,7 @@ class LQRController(ControllerKind):
                 raise SpecError(f"a finite-horizon LQR has gains for {ctrl.horizon} steps, the run asks for {steps}",
                                 smap.locate(("controller", "horizon")), "controller.horizon",
                                 hint="set simulation.steps <= horizon, or drop horizon for the infinite one")
-            A, B, _ = discrete_linear(model, self.xr, self.ur, smap, "discrete")
+            A, B, _ = linear_about(model, self.xr, self.ur, smap, "discrete")
             P = Q if ctrl.P is None else weight_matrix(ctrl.P, model.nx, smap, ("controller", "P"), files)
             self.gains = finite_horizon_gains(A, B, Q, R, P, ctrl.horizon)
             self.K = self.gains[0]

@@ -64,7 +64,7 @@ def build_constraints(items, model: DynamicModel, env: dict, smap: SourceMap, pa
         for op, a, b, na, nb in zip(node.ops, vals, vals[1:], node.operands, node.operands[1:]):
             if op in ("<", ">"):
                 op = op + "="  # strict and non-strict are the same for a numerical solver
-            if isinstance(nb, Num) or (not isinstance(b, float) and ca.SX(b).is_constant()):
+            if isinstance(nb, Num) or ca.SX(b).is_constant():
                 g, c = ca.SX(a), float(ca.evalf(ca.SX(b)))
             elif isinstance(na, Num) or ca.SX(a).is_constant():
                 g, c = ca.SX(b), float(ca.evalf(ca.SX(a)))
