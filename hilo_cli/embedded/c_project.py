@@ -10,11 +10,14 @@ from hilo_cli.embedded.codegen import Settings, context, environment, render_sol
 
 
 def ram_estimate(ctx: dict) -> int:
-    """Static and stack bytes of the solver, roughly: the factor, the working set's columns of G and a few
-    vectors for the active-set method (lateral car, float: 4,988 static + the stack), a few vectors for fgm."""
+    """Static and stack bytes of the solver, roughly: the factor, the working set's columns of G, the rows'
+    bounds and a few vectors for the active-set method (lateral car, float: 5,028 static + 1,656 of stack at
+    -O2 on the M4F), a few vectors for fgm."""
     size = 4 if ctx["real"] == "float" else 8
     nv, nr = ctx["nv"], ctx["nv"] + ctx["m"]
-    return size * (nv * nv + nr * nv + 8 * nv + 2 * nr) + nr if "nr" in ctx else size * (6 * nv + 6 * ctx["m"])
+    if "nr" not in ctx:
+        return size * (6 * nv + 6 * ctx["m"])
+    return size * (nv * nv + nr * nv + 12 * nv + 5 * nr + 2 * ctx["ntop"]) + 3 * nv + 16
 
 
 def render_project(qp, name: str, source: str, settings: Settings) -> dict[str, str]:

@@ -21,7 +21,9 @@ from hilo_cli import __version__
 
 SOLVER_TEMPLATE = {"fgm": "hilo_mpc_fgm.c.j2", "dual_active_set": "hilo_mpc_das.c.j2"}
 METHOD_CODE = {"fgm": 0, "dual_active_set": 1}  # as the board reports it in INFO
-NTOP = 8  # dual active set: violated rows kept from a full check (bench: 8 beat 2, 4, 6, 9, 10, 16)
+NTOP = 11  # dual active set: violated rows kept from a full check (bench/das_distributions.py: the worst median
+# over its boxes and seeds was lowest at 11 of 6, 8, 9, 10, 11, 12, 16)
+BOUND_MARGIN = 10  # dual active set: infeasible once the summed dual gains pass 10 times the weak-duality bound
 
 
 @dataclass
@@ -135,19 +137,41 @@ def _das_context(qp, s: Settings, ctx: dict, tol: float) -> dict:
     gram = np.concatenate([G[i, :i + 1] for i in range(nr)])
     max_iter = s.max_iter if s.max_iter is not None else 4 * nv
     warm = "warm start from the previous working set and its factor" if s.warm_start else "cold start"
+    lo0, hi0 = _bounded(d["LO0"], precision), _bounded(d["HI0"], precision)
+    bounds = _periodic_bounds(lo0, hi0, nv, ctx["N"], ctx["rows_per_stage"], precision)
     return {
         "nr": nr, "ntop": NTOP, "max_iter": max_iter, "warm": int(s.warm_start),
         "tol": _scalar(tol, precision), "tol_text": f"{tol:g}",
         "sing": _scalar(1e-10 if precision == "double" else 1e-5, precision),
+        "big": _scalar(1e300 if precision == "double" else 3.0e38, precision),
+        "bound_margin": BOUND_MARGIN,
+        # the weak-duality bound of the least-distance optimum of a feasible QP is lambda_max(H)/2 times the
+        # largest |s_box|^2 the box allows: BOUND_SCALE = BOUND_MARGIN lambda_max(H) / 2
+        "bound_scale": _scalar(BOUND_MARGIN * 0.5 * float(np.linalg.eigvalsh(qp.H)[-1]), precision),
         "iteration_text": "active-set changes, at most " + str(max_iter),
         "method_text": f"dual active-set on the Gram matrix of the constraints (at most {max_iter} iterations, "
                        f"tolerance {tol:g}, {warm}).",
-        "index_type": "unsigned short" if nr < 65536 else "unsigned long", "ngram": len(gram),
-        "gram": _fmt(gram, precision), "inv_norm": _fmt(1.0 / np.sqrt(np.maximum(np.diag(G), 1e-300)), precision),
-        "K": _fmt(d["K"], precision), "K0": _fmt(d["K0"], precision),
-        "lo0": _fmt(_bounded(d["LO0"], precision), precision),
-        "hi0": _fmt(_bounded(d["HI0"], precision), precision)}
+        "index_type": "unsigned short" if nr < 65536 else "unsigned long",
+        "slot_type": "unsigned char" if nv < 256 else "unsigned short", "ngram": len(gram),
+        "gram": _fmt(gram, precision), "K": _fmt(d["K"], precision), "K0": _fmt(d["K0"], precision),
+        "lo0": _fmt(lo0, precision), "hi0": _fmt(hi0, precision), **bounds}
 
+
+def _periodic_bounds(lo0, hi0, nv: int, N: int, per_stage: int, precision: str) -> dict:
+    """The bounds of s as one stage's values when they repeat every stage (the input box, then the state rows):
+    a few constants instead of 2 NR; else the full arrays (periodic False)."""
+    nu, m = nv // N, len(lo0) - nv
+
+    def repeats(v, k):
+        return k > 0 and len(v) == N * k and bool(np.all(v.reshape(N, k) == v[:k]))
+
+    ok = repeats(lo0[:nv], nu) and repeats(hi0[:nv], nu) and (m == 0 or (repeats(lo0[nv:], per_stage)
+                                                                        and repeats(hi0[nv:], per_stage)))
+    if not ok:
+        return {"periodic": False, "ns": 0}
+    ns = per_stage if m else 0
+    return {"periodic": True, "ns": ns, "ulo": _fmt(lo0[:nu], precision), "uhi": _fmt(hi0[:nu], precision),
+            "xlo": _fmt(lo0[nv:nv + ns], precision), "xhi": _fmt(hi0[nv:nv + ns], precision)}
 
 
 def environment():
