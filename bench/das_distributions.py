@@ -25,6 +25,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
+from embedded import exact_solver  # noqa: E402 - bench/embedded.py, beside this file
+
 BASE = np.array([0.5, 0.1, 1.5])  # half-widths of bench/embedded.py's box
 BOXES = {"0.5x": BASE * 0.5, "1x": BASE, "1.25x": BASE * 1.25, "1.5x": BASE * 1.5, "1.75x": BASE * 1.75,
          "2x": BASE * 2.0, "p_y x1.5": BASE * [1.5, 1, 1],
@@ -38,20 +41,6 @@ def load_qp():
     from hilo_cli.loop.problem import load_problem
 
     return condense_controller(load_problem(ROOT / "problems" / "lateral_car_hil.yaml"))
-
-
-def exact_solver(qp):
-    import casadi as ca
-
-    s = ca.conic("exact", "qpoases", {"h": ca.DM(qp.H).sparsity(), "a": ca.DM(qp.E).sparsity()},
-                 {"printLevel": "none", "error_on_fail": False})
-
-    def solve(x0):
-        lb, ub = qp.bounds(x0)
-        sol = s(h=qp.H, g=qp.gradient(x0), a=qp.E, lbx=qp.u_lb, ubx=qp.u_ub, lba=lb, uba=ub)
-        return np.array(sol["x"]).ravel(), bool(s.stats()["success"])
-
-    return solve
 
 
 def feasible_states(qp, exact, half, seed, n):

@@ -18,16 +18,6 @@ from helpers import PROBLEMS, ExactQP, lateral_reference_loop, problem_from_text
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 
-@pytest.fixture(scope="module")
-def qp():
-    return condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
-
-
-@pytest.fixture(autouse=True)
-def cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
 def violation(qp, U, x0):
     lb, ub = qp.bounds(x0)
     EU = qp.E @ U

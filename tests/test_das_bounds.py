@@ -8,24 +8,12 @@ import shutil
 import numpy as np
 import pytest
 
-from hilo_cli.control.condensing import condense_controller
 from hilo_cli.embedded.binding import load_generated
 from hilo_cli.embedded.codegen import Settings, render
-from hilo_cli.loop.problem import load_problem
 
-from helpers import PROBLEMS, ExactQP
+from helpers import ExactQP
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-
-
-@pytest.fixture(scope="module")
-def qp():
-    return condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
-
-
-@pytest.fixture(autouse=True)
-def cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
 
 
 def constants(c, name):

@@ -26,16 +26,6 @@ MARGINS = (1e-4, 1e-3, 1e-2, 1e-1)
 HALF = np.array([0.5, 0.1, 1.5])  # the benchmark's box of states: the directions are scaled like it
 
 
-@pytest.fixture(scope="module")
-def qp():
-    return condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
-
-
-@pytest.fixture(autouse=True)
-def cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
 class Relaxation:
     """eps*(x) = min eps s.t. u_lb - eps <= U <= u_ub + eps, lb(x) - eps <= E U <= ub(x) + eps, and its slope
     along d: d eps*/dt at x = t d, from the duals of the bound rows."""

@@ -16,11 +16,6 @@ pytestmark = pytest.mark.skipif(
 SPEC = PROBLEMS / "lateral_car_hil.yaml"
 
 
-@pytest.fixture(autouse=True)
-def cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
 @pytest.mark.parametrize("method", ["dual_active_set", "fgm"])
 def test_firmware_cross_compiles_strictly_and_fits(tmp_path, method):
     from hilo_cli.hil.boards import generate, make

@@ -21,11 +21,6 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("mak
 SPEC = PROBLEMS / "lateral_car_hil.yaml"
 
 
-@pytest.fixture(autouse=True)
-def cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
 @pytest.fixture(scope="module")
 def project(tmp_path_factory):
     from hilo_cli.hil.boards import generate

@@ -39,11 +39,6 @@ simulation: {{steps: 40}}
 """
 
 
-@pytest.fixture(autouse=True)
-def cache(tmp_path_factory, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
-
-
 def spec_file(tmp_path, extra=""):
     path = tmp_path / "two_inputs.yaml"
     path.write_text(SPEC + extra)
