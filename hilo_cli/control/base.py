@@ -15,6 +15,7 @@ solver ('lmpc.generated': a backend that replaces the type's default for that so
 
 from __future__ import annotations
 
+import abc
 import importlib
 import re
 from dataclasses import dataclass, field
@@ -52,24 +53,27 @@ class Problem(Protocol):
     sha256: str
 
 
-class ControllerKind:
-    """The defaults of a kind: no model or objective of its own, the check is to build the controller."""
+class ControllerKind(abc.ABC):
+    """A kind must say how it is built and what its stage cost is; by default it has no model or objective of
+    its own, its check is to build the controller, and it has no constraints beyond the model's bounds."""
 
     @classmethod
     def prepare(cls, spec, smap, model, files, functions):
         return model, None
 
     @classmethod
+    @abc.abstractmethod
     def from_problem(cls, problem: Problem) -> Controller:
-        raise NotImplementedError
+        """The controller of a loaded problem, ready to solve."""
 
     @classmethod
     def check(cls, problem: Problem) -> None:
         cls.from_problem(problem)
 
     @classmethod
+    @abc.abstractmethod
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:
-        raise NotImplementedError
+        """Its own stage cost along the closed loop ``res``, per step."""
 
     @classmethod
     def constraint_violation(cls, problem: Problem, res) -> float:
