@@ -71,8 +71,10 @@ CASES = [
     ("cvodes_dae.yaml", "14:15", "simulation.integrator: cvodes integrates ODEs; use idas"),
     ("discrete_cvodes.yaml", "8:26", "simulation.integrator: a discrete-time model is simulated by its own update"),
     ("unknown_sim_parameter.yaml", "9:16", "'lamda' is not one of the model's parameters (hint: did you mean 'lam'?)"),
-    ("unknown_solver_option.yaml", "14:14", "ipopt refused its options: No such IPOPT option: max_itr"),
-    ("unknown_qp_option.yaml", "12:33", "the QP solver daqp refused its options: Unknown option: eps_abs"),
+    ("unknown_solver_option.yaml", "14:15", "controller.solver.options.max_itr: 'max_itr' is not an option hilo "
+                                            "lets a spec set for ipopt: did you mean 'max_iter'?"),
+    ("unknown_qp_option.yaml", "12:34", "'eps_abs' is not an option hilo lets a spec set for daqp (written "
+                                        "daqp.<name>)"),
     ("several_errors.yaml", "4:7", "model.dt: expected a number, got 'fast'"),
     # found in review: tracebacks, or accepted and then wrong
     ("path_named_t.yaml", "12:16", "controller.path.name: 't' is reserved (time, a constant or a function)"),

@@ -23,7 +23,7 @@ LMPC = f"""  type: lmpc
   solver: {{name: SOLVER}}"""
 
 
-@pytest.mark.parametrize("solver", ["daqp", "qpoases", "osqp", "qrqp"])
+@pytest.mark.parametrize("solver", ["daqp", "qpoases", "osqp", "qrqp", "hpipm"])
 def test_unconstrained_linear_mpc_is_lqr(solver):
     K, _, _ = control.dlqr(A, B, Q, R)
     c = build_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver))))
@@ -35,8 +35,10 @@ def test_unconstrained_linear_mpc_is_lqr(solver):
         np.testing.assert_allclose(u, -K @ x, atol=1e-6)
 
 
-@pytest.mark.parametrize("solver", ["daqp", "qpoases"])
-def test_linear_mpc_with_active_bounds_equals_exact_qp(solver):
+@pytest.mark.parametrize("solver,atol", [("daqp", 1e-6), ("qpoases", 1e-6), ("hpipm", 1e-4)])
+def test_linear_mpc_with_active_bounds_equals_exact_qp(solver, atol):
+    """hpipm, an interior-point method, stops at its residual tolerance 1e-6 (it failed to set up before: an
+    option it does not know, and a structure it cannot read from the sparse rows)."""
     _, P, _ = control.dlqr(A, B, Q, R)
     c = build_controller(problem_from_text(linear_spec(LMPC.replace("SOLVER", solver), "min: -0.4, max: 0.3")))
     lb, ub = np.array([-0.4, -np.inf]), np.array([0.3, np.inf])
@@ -46,7 +48,7 @@ def test_linear_mpc_with_active_bounds_equals_exact_qp(solver):
         assert info.success
         ref = bvls_reference(A, B, Q, R, P, np.array(x0), 10, lb, ub)
         assert np.sum(np.isclose(ref[:, 0], lb[0]) | np.isclose(ref[:, 0], ub[0])) >= 2  # the bounds bind
-        np.testing.assert_allclose(c.predicted_inputs(), ref, atol=1e-6)
+        np.testing.assert_allclose(c.predicted_inputs(), ref, atol=atol)
 
 
 def test_shipped_linear_mpc_problem():

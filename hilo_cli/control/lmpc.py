@@ -93,10 +93,15 @@ class LinearMPC(ControllerKind):
         ubw.append(d.dx_ub)
         self.lbw, self.ubw = np.concatenate(lbw), np.concatenate(ubw)
         self.beq = np.concatenate([np.zeros(nx)] + [d.c] * N)
+        opts = qp_options(solver, user=dict(options or {}))
+        # HPIPM solves the stage-structured problem, whose dx_0 is fixed by its bounds rather than by a row
+        self.fix_by_bounds = solver == "hpipm"
+        if self.fix_by_bounds:
+            rows, self.beq = rows[nx:, :], self.beq[nx:]
+            opts.update({"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [0] * (N + 1)})
         Hs = ca.DM(H)
         As = ca.DM(rows)
-        self.solver = ca.conic("lmpc", solver, {"h": Hs.sparsity(), "a": As.sparsity()},
-                               qp_options(solver, user=dict(options or {})))
+        self.solver = ca.conic("lmpc", solver, {"h": Hs.sparsity(), "a": As.sparsity()}, opts)
         self._H, self._A = Hs, As
         self._g = np.zeros(nw)
         self.last = None
@@ -118,10 +123,15 @@ class LinearMPC(ControllerKind):
         return quadratic_stage_costs(problem, res)
 
     def solve(self, x: np.ndarray, t: float = 0.0, z0=None) -> tuple[np.ndarray, SolveInfo]:
-        beq = self.beq.copy()
-        beq[:self.nx] = x - self.xr
+        beq, lbw, ubw = self.beq, self.lbw, self.ubw
+        if self.fix_by_bounds:
+            lbw, ubw = lbw.copy(), ubw.copy()
+            lbw[:self.nx] = ubw[:self.nx] = x - self.xr
+        else:
+            beq = beq.copy()
+            beq[:self.nx] = x - self.xr
         start = time.perf_counter()
-        args = dict(h=self._H, g=self._g, a=self._A, lba=beq, uba=beq, lbx=self.lbw, ubx=self.ubw)
+        args = dict(h=self._H, g=self._g, a=self._A, lba=beq, uba=beq, lbx=lbw, ubx=ubw)
         if self.last is not None:
             args["x0"] = self.last
         sol = self.solver(**args)

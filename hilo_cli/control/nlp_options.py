@@ -5,10 +5,7 @@ from __future__ import annotations
 
 from hilo_cli.control.qp_options import qp_options
 from hilo_cli.ocp.transcription import Transcription
-
-# nlpsol options that belong to CasADi itself rather than to the solver plugin
-CASADI_OPTIONS = {"print_time", "expand", "jit", "jit_options", "compiler", "record_time", "bound_consistency",
-                  "calc_lam_p", "calc_lam_x", "error_on_fail", "verbose_init"}
+from hilo_cli.spec.solver_options import CASADI_NLP
 
 
 def solver_options(ctrl, tr: Transcription, warm: bool) -> tuple[str, dict]:
@@ -32,8 +29,8 @@ def solver_options(ctrl, tr: Transcription, warm: bool) -> tuple[str, dict]:
                      # solve: clip its negative eigenvalues (block by block, cheap on small problems). On the
                      # dense Hessian of single shooting CasADi's convexification broke the solve (no status)
                      "convexify_strategy": "none" if tr.single else "eigen-clip"})
-    for key, val in s.options.items():
-        if key in CASADI_OPTIONS or s.name == "sqpmethod":
+    for key, val in s.options.items():  # checked against spec/solver_options.py's allow-lists
+        if key in CASADI_NLP or s.name == "sqpmethod":
             opts[key] = val
         else:
             plugin[key.removeprefix(s.name + ".")] = val

@@ -13,7 +13,12 @@ def qp_options(name: str, tol: float = 1e-9, sparse: bool = False, user: dict | 
         "osqp": {"osqp": {"verbose": False, "eps_abs": tol, "eps_rel": tol, "polish": True, "max_iter": 20000},
                  "error_on_fail": False},
         "daqp": {"error_on_fail": False},
-        "hpipm": {"hpipm": {"print_level": 0}, "error_on_fail": False},
+        "hpipm": {"hpipm": {"iter_max": 200, "res_g_max": 1e-6, "res_b_max": 1e-6, "res_d_max": 1e-6,
+                            "res_m_max": 1e-6}, "error_on_fail": False},
     }[name]
-    base.update(user or {})
+    for key, value in (user or {}).items():  # checked against spec/solver_options.py's allow-lists
+        if key.startswith(name + "."):  # osqp.eps_abs: a setting of the solver itself
+            base.setdefault(name, {})[key.split(".", 1)[1]] = value
+        else:
+            base[key] = value
     return base

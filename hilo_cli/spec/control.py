@@ -8,6 +8,17 @@ from pydantic import BeforeValidator, Field, ValidationInfo, WithJsonSchema, fie
 from pydantic_core import PydanticCustomError
 
 from hilo_cli.spec.base import MATRIX_SCHEMA, DataField, Matrix, Name, Refs, Strict, check_expr_or_number, check_matrix
+from hilo_cli.spec.solver_options import NLP_SOLVERS, QP_SOLVERS, option_problem
+
+
+def _allowed_options(options: dict, solver: str | None, table: dict) -> dict:
+    if solver is None:  # the solver's name is wrong: that error is reported
+        return options
+    for key, value in options.items():
+        problem = option_problem(solver, key, value, table)
+        if problem is not None:
+            raise PydanticCustomError("solver_option", "{message}", {"message": problem, "option": key})
+    return options
 
 
 class CostTerm(Strict):
@@ -82,8 +93,10 @@ class Solver(Strict):
         "qrqp", description="QP solver inside sqpmethod: qrqp (active set, compiles) or qpoases. "
                             "Default: qrqp.")
     options: dict[str, float | int | str | bool] = Field(
-        default_factory=dict, description="Options passed to the solver as they are, e.g. {tol: 1e-8, "
-                                          "max_iter: 200}. Default: none.")
+        default_factory=dict, description="Options of the solver, from an allow-list per solver of numeric and "
+                                          "enumerated options (docs/security.md), e.g. {tol: 1e-8, max_iter: 200, "
+                                          "mu_strategy: adaptive}; 'ipopt.tol' names the solver's explicitly. "
+                                          "Default: none.")
     tol: float = Field(1e-8, gt=0, description="Convergence tolerance (optimality and feasibility). Default: 1e-8.")
     max_iter: int = Field(500, ge=1, description="Iteration limit per solve. Default: 500.")
     expand: bool = Field(True, description="Expand the problem to scalar form (faster for small problems). "
@@ -95,6 +108,11 @@ class Solver(Strict):
                                       "the shifted previous solution is linearized once and one QP is solved. The "
                                       "fastest mode; a step counts as successful when its QP is solved, not when "
                                       "the NLP has converged. sqpmethod only. Default: false.")
+
+    @field_validator("options")
+    @classmethod
+    def _allowed(cls, v, info: ValidationInfo):
+        return _allowed_options(v, info.data.get("name"), NLP_SOLVERS)
 
     @model_validator(mode="after")
     def _combinations(self):
@@ -193,8 +211,15 @@ class QPSolver(Strict):
         "daqp", description="CasADi conic solver, or generated: the C solver of the spec's codegen section, "
                             "compiled with the system compiler and called through ctypes. Default: daqp (a dual "
                             "active-set method, exact).")
-    options: dict[str, float | int | str | bool] = Field(default_factory=dict, description="Options passed to "
-                                                         "the solver as they are. Default: none.")
+    options: dict[str, float | int | str | bool] = Field(default_factory=dict, description="Options of the QP "
+                                                         "solver, from an allow-list per solver (docs/security.md):"
+                                                         " qpOASES and qrqp by name, OSQP, DAQP and HPIPM as "
+                                                         "osqp.<name>, daqp.<name>, hpipm.<name>. Default: none.")
+
+    @field_validator("options")
+    @classmethod
+    def _allowed(cls, v, info: ValidationInfo):
+        return _allowed_options(v, info.data.get("name"), QP_SOLVERS)
 
 
 class LinearPoint(Strict):

@@ -101,6 +101,11 @@ def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
         shown = repr(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
                                                                     else "a list")
         return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), dotted(loc))
+    if typ == "solver_option":
+        key = err["ctx"]["option"]
+        where = loc + (key,)
+        return SpecError(err["ctx"]["message"], smap.locate(where, key=True), dotted(where),
+                         hint="remove it" if "may not" in err["ctx"]["message"] else None)
     if typ == "too_short":
         n = err.get("ctx", {}).get("min_length", 1)
         return SpecError(f"expected at least {n} item{'s' if n != 1 else ''}, got {len(got) if got else 'none'}",
