@@ -19,7 +19,8 @@ from dataclasses import dataclass
 EXIT_RUN_FAILED = 1
 EXIT_SPEC_ERROR = 2
 EXIT_INTERNAL_ERROR = 3
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = 130  # 128 + SIGINT
+EXIT_TERMINATED = 143  # 128 + SIGTERM
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,10 @@ class BoardError(HiloError):
 
 class ToolchainError(HiloError):
     """A tool hilo runs (the C compiler) is missing or failed; the message says which and what it printed."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM outside the loop (the loop itself finishes its step first): a clean stop, exit 143."""
 
 
 def dotted(path) -> str:

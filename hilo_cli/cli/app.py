@@ -5,7 +5,7 @@ need them, so that `hilo --help` stays fast.
 Exit codes: 0 done; 1 the run failed (a solver, the plant, a board or the C toolchain; once the loop ran, its
 results are written and marked failed);
 2 the spec is wrong (nothing run or written); 3 internal error (a bug in hilo: one line, the traceback in a
-file); 130 interrupted by Ctrl-C (the finished steps are written).
+file); 130 interrupted by Ctrl-C, 143 by SIGTERM (the finished steps are written).
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime
 import functools
 import os
+import signal
 import sys
 import tempfile
 import traceback
@@ -21,7 +22,14 @@ import typer
 
 from hilo_cli.cli import codegen, hil, linearize, run, schema, validate
 from hilo_cli.cli.common import report
-from hilo_cli.errors import EXIT_INTERNAL_ERROR, EXIT_INTERRUPTED, HiloError
+from hilo_cli.errors import (
+    EXIT_INTERNAL_ERROR,
+    EXIT_INTERRUPTED,
+    EXIT_RUN_FAILED,
+    EXIT_TERMINATED,
+    HiloError,
+    Terminated,
+)
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="hilo: a declarative problem compiler for optimal control and estimation. "
@@ -50,9 +58,16 @@ def guarded(command):
             raise typer.Exit(e.exit_code) from None
         except (typer.Exit, typer.Abort):
             raise
+        except Terminated:
+            typer.echo("terminated (SIGTERM) before results were written", err=True)
+            raise typer.Exit(EXIT_TERMINATED) from None
         except KeyboardInterrupt:
             typer.echo("interrupted before the first step; nothing was written", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
+        except OSError as e:  # the system refused a file or a folder: the user's to mend, not a bug
+            what = f": {e.filename}" if e.filename else ""
+            typer.echo(f"error: {e.strerror or e}{what}", err=True)
+            raise typer.Exit(EXIT_RUN_FAILED) from None
         except Exception as e:  # noqa: BLE001 - the boundary: a bug in hilo, reported as one line
             where = internal_error_report(e)
             first = (str(e).strip().splitlines() or [""])[0][:200]
@@ -81,7 +96,14 @@ def _root(ctx: typer.Context,
         raise typer.Exit(0)
 
 
+def _terminate(signum, frame):
+    raise Terminated()
+
+
 def main() -> None:
+    # SIGTERM (what CI timeouts and `kill` send) is a Ctrl-C: before the loop it ends cleanly (143), during the
+    # loop the loop finishes its step and writes what it did
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         app()
     except KeyboardInterrupt:  # Ctrl-C while typer parses the command line

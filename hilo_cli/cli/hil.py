@@ -36,6 +36,9 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
         raise SpecError(f"--emulate is qemu or host, got '{emulate}'")
     problem = lmpc_problem(spec, set_ or [], "hilo hil")
     out_dir = out if out is not None else Path("results") / f"{problem.spec.name}_hil"
+    from hilo_cli.output.folder import check_target
+
+    check_target(out_dir)  # before the board runs: a folder hilo may not replace is refused at once
     report = _run(problem, port, emulate, build, out_dir, timeout, retries, plots)
     r, res = report["report"], report["result"]
     ins = r["board_instructions"]

@@ -9,7 +9,7 @@ from typing import List, Optional
 import typer
 
 from hilo_cli.cli.common import SetOption
-from hilo_cli.errors import EXIT_INTERRUPTED, EXIT_RUN_FAILED
+from hilo_cli.errors import EXIT_RUN_FAILED
 
 NAME = "run"
 
@@ -18,17 +18,28 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
             out: Optional[Path] = typer.Option(None, "--out", help="Results folder. Default: results/<name>/."),
             set_: Optional[List[str]] = SetOption,
             quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary line."),
-            plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png.")) -> None:
+            plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png."),
+            checkpoint: float = typer.Option(30.0, "--checkpoint", min=0, metavar="SECONDS",
+                                             help="Write the results so far every SECONDS of the loop (status "
+                                                  "running), so a killed run keeps them; 0: only at the end.")) -> None:
     """Run the closed loop of a spec.
 
-    Writes trajectory.csv, summary.json and plots/*.png to results/<name>/ (or --out)."""
+    Writes trajectory.csv, summary.json and plots/*.png to results/<name>/ (or --out): a new folder, or one
+    that hilo wrote before (it holds .hilo-results), never another. Ctrl-C or SIGTERM finishes the step under
+    way and writes what was done (exit 130 or 143)."""
     from hilo_cli.loop.closed_loop import run_closed_loop
     from hilo_cli.loop.problem import load_problem
+    from hilo_cli.output.folder import check_target
     from hilo_cli.output.results import write_results
 
     problem = load_problem(spec, set_ or [])
-
     out_dir = out if out is not None else Path("results") / problem.spec.name
+    check_target(out_dir)  # before the run: a folder hilo may not replace is refused at once
+
+    def save(partial):
+        write_results(problem, partial, out_dir, plots=False)
+
+    kw = {"checkpoint": save, "checkpoint_every": checkpoint} if checkpoint > 0 else {}
     steps = problem.spec.simulation.steps
     show = not quiet and sys.stderr.isatty()
     if show:
@@ -39,13 +50,15 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TimeRemainingColumn(), transient=True, console=Console(stderr=True)) as bar:
             task = bar.add_task(problem.spec.name, total=steps)
-            res = run_closed_loop(problem, on_step=lambda k, info: bar.advance(task))
+            res = run_closed_loop(problem, on_step=lambda k, info: bar.advance(task), **kw)
     else:
-        res = run_closed_loop(problem)
+        res = run_closed_loop(problem, **kw)
     summ = write_results(problem, res, out_dir, plots=plots)
+    if "plot_error" in summ:
+        typer.echo(f"warning: the plots failed ({summ['plot_error']}); the data files are written", err=True)
     if res.status == "interrupted":
         typer.echo(f"interrupted: {res.message}; the finished steps are in {out_dir}", err=True)
-        raise typer.Exit(EXIT_INTERRUPTED)
+        raise typer.Exit(128 + (res.stop_signal or 2))
     if not res.success:
         typer.echo(f"failed: {res.message or 'a solver step failed'}; results (marked failed) in {out_dir}",
                    err=True)

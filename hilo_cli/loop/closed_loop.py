@@ -32,6 +32,7 @@ class LoopResult:
     status: str = "completed"  # completed | interrupted | solver_failure | simulation_failure
     message: str = ""
     setup_time: float = 0.0
+    stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM)
 
     @property
     def steps(self) -> int:
@@ -61,34 +62,44 @@ def _reference_fn(problem: Problem):
     return names, ca.Function("refs", [m.t, theta, m.p], [ca.vertcat(*exprs)])
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)  # Ctrl-C, and what CI timeouts and `kill` send
+
+
 class _StopRequest:
-    """Ctrl-C during a run finishes the step under way and then stops the loop: a solver is never cut off
-    midway (CasADi would report that as a solver failure) and no half-computed input is applied."""
+    """Ctrl-C or SIGTERM during a run finishes the step under way and then stops the loop: a solver is never
+    cut off midway (CasADi would report that as a solver failure) and no half-computed input is applied. A
+    second signal stops at once (the finished steps are still kept)."""
 
     def __init__(self):
         self.requested = False
-        self._old = None
+        self.signal: int | None = None
+        self._old: dict = {}
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handle)
+            for s in STOP_SIGNALS:
+                self._old[s] = signal.signal(s, self._handle)
         return self
 
     def _handle(self, signum, frame):
-        if self.requested:  # a second Ctrl-C: stop at once
+        if self.requested:  # a second signal: stop at once
             raise KeyboardInterrupt
-        self.requested = True
+        self.requested, self.signal = True, signum
 
     def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
+        for s, old in self._old.items():
+            signal.signal(s, old)
         return False
 
 
 def run_closed_loop(problem: Problem, on_step: Callable[[int, SolveInfo | None], None] | None = None,
-                    controller=None) -> LoopResult:
+                    controller=None, checkpoint: Callable[[LoopResult], None] | None = None,
+                    checkpoint_every: float = 30.0) -> LoopResult:
+    """The closed loop of the problem's controller (or ``controller``) and plant. ``on_step(k, info)`` after
+    each step; ``checkpoint(result so far)`` every ``checkpoint_every`` seconds of the loop (status
+    'running'), so that a run that is killed keeps what it did."""
     with _StopRequest() as stop:
-        return _run(problem, on_step, controller, stop)
+        return _run(problem, on_step, controller, stop, checkpoint, checkpoint_every)
 
 
 class _Trace:
@@ -126,7 +137,8 @@ class _Trace:
                           extra={k: np.array(v[:n]) for k, v in self.extra.items()}, infos=self.infos, **fields)
 
 
-def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResult:
+def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=None,
+         checkpoint_every: float = 30.0) -> LoopResult:  # long: the loop's steps read best in one place
     spec, m = problem.spec, problem.model
     sim = spec.simulation
     t_setup = time.perf_counter()
@@ -144,7 +156,7 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
         z, status = m.z0.copy(), "simulation_failure"
         message = f"no algebraic variables consistent with the initial state: {solver_message(e)}"
     trace = _Trace(x, z)
-    t = 0.0
+    t, last_checkpoint = 0.0, time.monotonic()
     try:
         for k in range(sim.steps if status == "completed" else 0):
             info = None
@@ -176,11 +188,18 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest) -> LoopResul
                 break
             if on_step is not None:
                 on_step(k, info)
+            if checkpoint is not None and time.monotonic() - last_checkpoint >= checkpoint_every:
+                y_now = plant.output(x, u, t)
+                checkpoint(trace.result(m, y_now, ref_names, steps_requested=sim.steps, status="running",
+                                        message=f"running: {k + 1} of {sim.steps} steps done", setup_time=setup))
+                last_checkpoint = time.monotonic()
             if stop.requested:
                 raise KeyboardInterrupt
     except KeyboardInterrupt:
-        status, message = "interrupted", f"stopped by the user after {len(trace.U)} of {sim.steps} steps"
+        by = "SIGTERM" if stop.signal == signal.SIGTERM else "the user"
+        status, message = "interrupted", f"stopped by {by} after {len(trace.U)} of {sim.steps} steps"
     n = len(trace.U)
     y_last = plant.output(np.array(trace.X[n]), trace.U[-1] if n else u_idle, t)
+    stopped_by = stop.signal or (signal.SIGINT if status == "interrupted" else None)
     return trace.result(m, y_last, ref_names, steps_requested=sim.steps, status=status, message=message,
-                        setup_time=setup)
+                        setup_time=setup, stop_signal=stopped_by)

@@ -6,10 +6,8 @@ import csv
 import io
 import json
 import math
-import os
 import platform
 import shutil
-import tempfile
 from importlib import metadata
 from pathlib import Path
 
@@ -19,6 +17,7 @@ from hilo_cli import __version__
 from hilo_cli.loop.closed_loop import LoopResult
 from hilo_cli.loop.metrics import closed_loop_cost, constraint_violation
 from hilo_cli.loop.problem import Problem
+from hilo_cli.output.folder import check_target, publish, staging
 
 
 def _versions() -> dict:
@@ -90,29 +89,27 @@ def summary(problem: Problem, res: LoopResult) -> dict:
 
 
 def write_results(problem: Problem, res: LoopResult, out_dir: Path, plots: bool = True, more=None) -> dict:
-    """Write everything into a temporary sibling folder, then swap it into place: a reader never sees a
-    half-written result, and earlier results stay until the new ones are complete. ``more(folder, summary)``
-    may write further files (hilo hil's comparison) into the folder before the swap."""
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    """Writes everything into a hidden sibling folder, then swaps it into place (output/folder.py): a reader
+    never sees a half-written result, and earlier results stay until the new ones are complete. Only a folder
+    that hilo wrote is ever replaced. ``more(folder, summary)`` may write further files (hilo hil's comparison)
+    into the folder before the swap. A plot that fails is reported in summary.json; the data files stay."""
+    out_dir = check_target(out_dir)
+    tmp = staging(out_dir)
     try:
         (tmp / "trajectory.csv").write_text(trajectory_csv(problem, res), encoding="utf-8")
         summ = summary(problem, res)
         if plots and res.steps:
             from hilo_cli.output.plots import write_plots
 
-            summ["plots"] = write_plots(problem, res, tmp / "plots")
+            try:
+                summ["plots"] = write_plots(problem, res, tmp / "plots")
+            except Exception as e:  # noqa: BLE001 - a figure must never cost the run its data
+                summ["plots"] = []
+                summ["plot_error"] = f"{type(e).__name__}: {str(e).strip().splitlines()[0][:200] if str(e) else ''}"
         if more is not None:
             more(tmp, summ)
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
-        old = None
-        if out_dir.exists():
-            old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
-            os.replace(out_dir, old)
-        os.replace(tmp, out_dir)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        publish(tmp, out_dir)
         return summ
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
