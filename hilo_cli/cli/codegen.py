@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import SetOption, lmpc_problem
+from hilo_cli.cli.common import LargeOption, SetOption, lmpc_problem
 
 NAME = "codegen"
 
@@ -22,7 +22,8 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
                                                 "iterations."),
             inner: Optional[int] = typer.Option(None, "--inner", min=1, help="fgm: fast-gradient iterations per "
                                                 "outer one."),
-            set_: Optional[List[str]] = SetOption) -> None:
+            set_: Optional[List[str]] = SetOption,
+            allow_large: bool = LargeOption) -> None:
     """Generate a C99 solver (no heap, fixed iteration bound) for a spec's linear MPC.
 
     Writes <name>.h/.c (the solver), <name>_link.h/.c (the serial protocol), host_board.c, firmware/ (Cortex-M4F,
@@ -36,7 +37,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
     for key, val in (("method", method), ("precision", precision), ("outer", outer), ("inner", inner)):
         if val is not None:
             sets.append(f"codegen.{key}={val}")
-    problem = lmpc_problem(spec, sets, "code generation")
+    problem = lmpc_problem(spec, sets, "code generation", allow_large)
     name = solver_name(problem.spec)
     files = render_project(condense_controller(problem), name, source_text(problem.spec.name, problem.sha256),
                            Settings.from_spec(problem.spec.codegen))

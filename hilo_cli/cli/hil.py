@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import SetOption, lmpc_problem
+from hilo_cli.cli.common import LargeOption, SetOption, lmpc_problem
 from hilo_cli.errors import EXIT_RUN_FAILED, SpecError
 
 NAME = "hil"
@@ -25,7 +25,8 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
             timeout: float = typer.Option(1.0, "--timeout", min=0.001, help="Seconds to wait for each answer."),
             retries: int = typer.Option(5, "--retries", min=0, help="Re-requests of a step before giving up."),
             plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png."),
-            set_: Optional[List[str]] = SetOption) -> None:
+            set_: Optional[List[str]] = SetOption,
+            allow_large: bool = LargeOption) -> None:
     """Hardware in the loop: simulate the plant here, solve the MPC on a board over a serial line.
 
     Writes the files of hilo run plus hil.json (link statistics, round trips, board ticks and instructions, and
@@ -34,7 +35,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
         raise SpecError("give either --port URL or --emulate qemu|host")
     if emulate not in (None, "qemu", "host"):
         raise SpecError(f"--emulate is qemu or host, got '{emulate}'")
-    problem = lmpc_problem(spec, set_ or [], "hilo hil")
+    problem = lmpc_problem(spec, set_ or [], "hilo hil", allow_large)
     out_dir = out if out is not None else Path("results") / f"{problem.spec.name}_hil"
     from hilo_cli.output.folder import check_target
 

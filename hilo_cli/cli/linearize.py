@@ -7,7 +7,7 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import SetOption
+from hilo_cli.cli.common import LargeOption, SetOption
 from hilo_cli.errors import Location, SpecError, suggest
 
 NAME = "linearize"
@@ -21,7 +21,8 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
                                              help="Solve for the states of an equilibrium at the given inputs, "
                                                   "starting from the given states."),
             discrete: bool = typer.Option(False, "--discrete", help="Zero-order-hold discretization at dt."),
-            set_: Optional[List[str]] = SetOption) -> None:
+            set_: Optional[List[str]] = SetOption,
+            allow_large: bool = LargeOption) -> None:
     """Print the linearized model (A, B, C, D) as JSON."""
     import json
 
@@ -32,7 +33,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     from hilo_cli.model.linearization import linearize as lin
     from hilo_cli.model.linearization import zero_order_hold
 
-    m = load_problem(spec, set_ or []).model
+    m = load_problem(spec, set_ or [], allow_large).model
     x, z, u = point(m, at or [])
     if equilibrium:
         try:

@@ -8,7 +8,7 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import SetOption
+from hilo_cli.cli.common import LargeOption, SetOption
 from hilo_cli.errors import EXIT_RUN_FAILED
 
 NAME = "run"
@@ -17,6 +17,7 @@ NAME = "run"
 def command(spec: Path = typer.Argument(..., help="The spec file."),
             out: Optional[Path] = typer.Option(None, "--out", help="Results folder. Default: results/<name>/."),
             set_: Optional[List[str]] = SetOption,
+            allow_large: bool = LargeOption,
             quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary line."),
             plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png."),
             checkpoint: float = typer.Option(30.0, "--checkpoint", min=0, metavar="SECONDS",
@@ -32,7 +33,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     from hilo_cli.output.folder import check_target
     from hilo_cli.output.results import write_results
 
-    problem = load_problem(spec, set_ or [])
+    problem = load_problem(spec, set_ or [], allow_large)
     out_dir = out if out is not None else Path("results") / problem.spec.name
     check_target(out_dir)  # before the run: a folder hilo may not replace is refused at once
 

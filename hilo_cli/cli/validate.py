@@ -7,14 +7,15 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import SetOption, report
+from hilo_cli.cli.common import LargeOption, SetOption, report
 from hilo_cli.errors import EXIT_SPEC_ERROR, SpecError
 
 NAME = "validate"
 
 
 def command(specs: List[Path] = typer.Argument(..., help="Spec files to check."),
-            set_: Optional[List[str]] = SetOption) -> None:
+            set_: Optional[List[str]] = SetOption,
+            allow_large: bool = LargeOption) -> None:
     """Check specs without running them.
 
     Checks syntax, types, names, equations, dimensions, data files, the simulation settings and the
@@ -24,7 +25,7 @@ def command(specs: List[Path] = typer.Argument(..., help="Spec files to check.")
     bad = 0
     for spec in specs:
         try:
-            p = load_problem(spec, set_ or [])
+            p = load_problem(spec, set_ or [], allow_large)
             check_problem(p)
         except SpecError as e:  # report it and go on with the next spec
             report(e)

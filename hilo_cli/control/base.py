@@ -11,6 +11,7 @@ solver ('lmpc.generated': a backend that replaces the type's default for that so
                                             nothing it need not (nothing is compiled)
     stage_costs(problem, res) -> array      its own stage cost along a closed loop, per step
     constraint_violation(problem, res)      the worst violation of its own hard constraints along a loop
+    sizes(problem) -> [Size]                what it would set up, for the limits of loop/limits.py
 """
 
 from __future__ import annotations
@@ -33,6 +34,16 @@ class SolveInfo:
     cost: float
     dt: float | None = None  # the interval the plant should run for, when the controller chose it
     extra: dict = field(default_factory=dict)  # controller-internal values to record (path variable, slacks)
+
+
+@dataclass(frozen=True)
+class Size:
+    """A size a spec implies (loop/limits.py holds it against its limit)."""
+
+    what: str
+    amount: int
+    limit: int
+    path: tuple  # the spec value that makes it big
 
 
 class Controller(Protocol):
@@ -74,6 +85,11 @@ class ControllerKind(abc.ABC):
     @abc.abstractmethod
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:
         """Its own stage cost along the closed loop ``res``, per step."""
+
+    @classmethod
+    def sizes(cls, problem: Problem) -> list[Size]:
+        """What it would set up, estimated from the loaded problem before anything is built."""
+        return []
 
     @classmethod
     def constraint_violation(cls, problem: Problem, res) -> float:

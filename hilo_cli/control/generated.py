@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from hilo_cli.control.base import ControllerKind, Problem, SolveInfo
+from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo
 from hilo_cli.control.condensing import condense_linear_mpc
 from hilo_cli.control.linear_design import quadratic_stage_costs
 from hilo_cli.control.lmpc import linear_mpc_data
@@ -40,6 +40,10 @@ class GeneratedMPC(ControllerKind):
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:
         return quadratic_stage_costs(problem, res)
 
+    @classmethod
+    def sizes(cls, problem: Problem) -> list[Size]:
+        return codegen_sizes(problem)
+
     def solve(self, x: np.ndarray, t: float = 0.0, z0=None) -> tuple[np.ndarray, SolveInfo]:
         dx = np.asarray(x, float) - self.xr
         start = time.perf_counter()
@@ -48,3 +52,20 @@ class GeneratedMPC(ControllerKind):
         u = U[:self.nu] + self.ur
         return u, SolveInfo(status == 0, STATUS.get(status, f"status {status}"), iters, elapsed,
                             self.qp.cost(U, dx))
+
+
+MAX_CODEGEN_INPUTS = 1_000  # N n_u: H and the factor are dense (N n_u)^2
+MAX_CODEGEN_ROWS = 2_000  # N n_u + the state rows: the Gram matrix is a dense triangle of them
+
+
+def codegen_sizes(problem: Problem) -> list[Size]:
+    """What the generated solver holds: its dense matrices grow with the square of these (hilo codegen, hilo
+    hil, and the lmpc solver 'generated')."""
+    c, m = problem.spec.controller, problem.model
+    lb, ub = m.bounds["x"]
+    rows = int(sum(1 for lo, hi in zip(lb, ub) if lo > -float("inf") or hi < float("inf")))
+    nv = c.horizon * m.nu
+    return [Size("the generated solver's inputs (horizon x inputs)", nv, MAX_CODEGEN_INPUTS,
+                 ("controller", "horizon")),
+            Size("the generated solver's constraint rows", nv + c.horizon * rows, MAX_CODEGEN_ROWS,
+                 ("controller", "horizon"))]

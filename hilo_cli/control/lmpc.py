@@ -15,11 +15,15 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from hilo_cli.control.base import ControllerKind, Problem, SolveInfo, solver_message
+from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo, solver_message
 from hilo_cli.control.linear_design import linear_about, quadratic_stage_costs, riccati_gain, set_point, weights
 from hilo_cli.control.qp_options import qp_options
 from hilo_cli.errors import SpecError
 from hilo_cli.model.matrices import weight_matrix
+
+# variables of the QP without --allow-large (loop/limits.py): the dense active-set solvers grow with their cube
+# (DAQP took 0.07 s a step at 400 variables, 9 s at 2,000), the sparse ones far less
+MAX_QP_VARIABLES = {"daqp": 1_000, "qpoases": 1_000, "qrqp": 1_000, "osqp": 100_000, "hpipm": 100_000}
 
 
 @dataclass
@@ -121,6 +125,12 @@ class LinearMPC(ControllerKind):
     @classmethod
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:
         return quadratic_stage_costs(problem, res)
+
+    @classmethod
+    def sizes(cls, problem: Problem) -> list[Size]:
+        c, m = problem.spec.controller, problem.model
+        return [Size(f"the QP's variables ({c.solver.name})", c.horizon * (m.nx + m.nu) + m.nx,
+                     MAX_QP_VARIABLES[c.solver.name], ("controller", "horizon"))]
 
     def solve(self, x: np.ndarray, t: float = 0.0, z0=None) -> tuple[np.ndarray, SolveInfo]:
         beq, lbw, ubw = self.beq, self.lbw, self.ubw

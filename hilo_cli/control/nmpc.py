@@ -8,7 +8,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from hilo_cli.control.base import ControllerKind, Problem, SolveInfo, solver_message
+from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo, solver_message
 from hilo_cli.control.compiled_nmpc import compile_step, kkt_residuals
 from hilo_cli.control.nlp_options import solver_options
 from hilo_cli.errors import SpecError
@@ -19,6 +19,8 @@ from hilo_cli.model.dynamic_model import DynamicModel
 from hilo_cli.ocp.objective import ControlObjective, build_objective
 from hilo_cli.ocp.path_following import augment
 from hilo_cli.ocp.transcription import Transcription
+
+MAX_NLP_VARIABLES = 20_000  # without --allow-large (loop/limits.py): setting up 18k took 3.5 s, 90k 18 s
 
 
 class NMPC(ControllerKind):
@@ -82,6 +84,19 @@ class NMPC(ControllerKind):
             raise SpecError(f"{ctrl.solver.name} refused its options: {solver_message(e)}",
                             problem.smap.locate(("controller", "solver", "options")), "controller.solver.options",
                             hint=f"see the options of CasADi's '{ctrl.solver.name}' plugin") from None
+
+    @classmethod
+    def sizes(cls, problem: Problem) -> list[Size]:
+        """The NLP's variables: per stage the states, algebraic variables, inputs, collocation values, the
+        interval and the slacks of soft rows."""
+        ctrl, m = problem.spec.controller, problem.controller_model
+        disc = m.discretization
+        nv = disc.substeps * disc.degree * (m.nx + m.nz) if (m.time == "continuous" and
+                                                              disc.method == "collocation") else 0
+        soft = int(problem.objective.path.soft.sum()) if problem.objective is not None else 0
+        per_stage = m.nx + m.nz + m.nu + nv + (ctrl.free_dt is not None) + soft
+        return [Size("the NLP's variables", ctrl.horizon * per_stage + m.nx + m.nz, MAX_NLP_VARIABLES,
+                     ("controller", "horizon"))]
 
     @classmethod
     def check(cls, problem: Problem) -> None:

@@ -24,12 +24,50 @@ from hilo_cli.errors import ParseError
 from hilo_cli.lang.nodes import Binary, Call, Compare, Name, Node, Num, Statement, Unary
 from hilo_cli.lang.tokenizer import Token, tokenize
 
+MAX_LENGTH = 1_000_000  # characters of one equation, expression or block of equations
+MAX_NESTING = 60  # brackets, signs, powers and calls inside each other
+MAX_DEPTH = 250  # operators on one path of the expression tree (a sum of n terms has n - 1)
+
 
 class _Parser:
+    """Recursive descent with two limits, so that no string can exhaust the stack here or in the walks over
+    its tree later: MAX_NESTING (the parser's own recursion) and MAX_DEPTH (the tree's)."""
+
     def __init__(self, text: str):
+        if len(text) > MAX_LENGTH:
+            raise ParseError(f"the text is {len(text)} characters long; at most {MAX_LENGTH}", 0,
+                             hint="split it into several equations or definitions")
         self.text = text
         self.tokens = tokenize(text)
         self.i = 0
+        self.level = 0
+        self._depth: dict[int, int] = {}
+
+    def _node(self, node: Node, *children: Node) -> Node:
+        d = 1 + max((self._depth.get(id(c), 1) for c in children), default=0)
+        if d > MAX_DEPTH:
+            raise ParseError(f"the expression is too deep: more than {MAX_DEPTH} operators on one path (a sum "
+                             f"or product of more than {MAX_DEPTH} terms counts each)", node.offset,
+                             hint="split it with intermediate definitions, 'name = ...'")
+        self._depth[id(node)] = d
+        return node
+
+    def _nested(self, offset: int):
+        """Counts one level of nesting while the parser recurses into it."""
+        parser = self
+
+        class Level:
+            def __enter__(self):
+                parser.level += 1
+                if parser.level > MAX_NESTING:
+                    raise ParseError(f"brackets, signs, powers or calls nest more than {MAX_NESTING} deep here",
+                                     offset, hint="split the expression with intermediate definitions")
+
+            def __exit__(self, *exc):
+                parser.level -= 1
+                return False
+
+        return Level()
 
     @property
     def tok(self) -> Token:
@@ -68,32 +106,39 @@ class _Parser:
             operands.append(self.sum())
         if not ops:
             return first
-        return Compare(first.offset, ops, operands)
+        return self._node(Compare(first.offset, ops, operands), *operands)
 
     def sum(self) -> Node:
         node = self.product()
         while self.tok.kind == "OP" and self.tok.text in "+-":
             op = self.next().text
-            node = Binary(node.offset, op, node, self.product())
+            right = self.product()
+            node = self._node(Binary(node.offset, op, node, right), node, right)
         return node
 
     def product(self) -> Node:
         node = self.unary()
         while self.tok.kind == "OP" and self.tok.text in "*/":
             op = self.next().text
-            node = Binary(node.offset, op, node, self.unary())
+            right = self.unary()
+            node = self._node(Binary(node.offset, op, node, right), node, right)
         return node
 
     def unary(self) -> Node:
         if self.tok.kind == "OP" and self.tok.text in "+-":
             t = self.next()
-            return Unary(t.offset, t.text, self.unary())
+            with self._nested(t.offset):
+                operand = self.unary()
+            return self._node(Unary(t.offset, t.text, operand), operand)
         return self.power()
 
     def power(self) -> Node:
         base = self.postfix()
-        if self.accept("^"):
-            return Binary(base.offset, "^", base, self.unary())
+        op = self.accept("^")
+        if op:
+            with self._nested(op.offset):
+                exponent = self.unary()
+            return self._node(Binary(base.offset, "^", base, exponent), base, exponent)
         return base
 
     def postfix(self) -> Node:
@@ -102,17 +147,18 @@ class _Parser:
             if not isinstance(node, Name):
                 raise ParseError("only a function or a variable name can be followed by '('",
                                  self.tok.offset, hint="write a multiplication explicitly, e.g. (a)*(b)")
-            self.next()
+            opening = self.next()
             args = []
-            if not self.accept(")"):
-                while True:
-                    args.append(self.expr())
-                    if self.accept(")"):
-                        break
-                    if not self.accept(","):
-                        raise ParseError(f"expected ',' or ')' in the call of '{node.name}', found "
-                                         f"{self.describe(self.tok)}", self.tok.offset)
-            node = Call(node.offset, node.name, args)
+            with self._nested(opening.offset):
+                if not self.accept(")"):
+                    while True:
+                        args.append(self.expr())
+                        if self.accept(")"):
+                            break
+                        if not self.accept(","):
+                            raise ParseError(f"expected ',' or ')' in the call of '{node.name}', found "
+                                             f"{self.describe(self.tok)}", self.tok.offset)
+            node = self._node(Call(node.offset, node.name, args), *args)
         return node
 
     def atom(self) -> Node:
@@ -125,7 +171,8 @@ class _Parser:
             return Name(t.offset, t.text)
         if t.kind == "OP" and t.text == "(":
             self.next()
-            inner = self.expr()
+            with self._nested(t.offset):
+                inner = self.expr()
             if not self.accept(")"):
                 raise ParseError(f"expected ')' to close the '(' at column {t.offset + 1}, found "
                                  f"{self.describe(self.tok)}", self.tok.offset)

@@ -59,7 +59,11 @@ def resolve(name: str, base_dir: Path, smap: SourceMap, path: tuple) -> Path:
     except ValueError:
         raise SpecError(f"'{name}' points outside the spec's folder", loc, where,
                         hint="a spec may only read files in its own folder and below") from None
-    if not full.is_file():
+    try:
+        found = full.is_file()
+    except OSError as e:  # a name too long for the system
+        raise SpecError(f"'{name[:80]}' is no usable path ({e.strerror})", loc, where) from None
+    if not found:
         raise SpecError(f"data file '{name}' not found (looked for {full})", loc, where,
                         hint="check the name; paths are relative to the spec file")
     return full

@@ -61,6 +61,11 @@ class _Composer(Reader, Scanner, Parser, Composer, _Resolver):
         _Resolver.__init__(self)
 
 
+def _shown(value: str, width: int = 40) -> str:
+    """A value quoted for a message, cut short when it is long."""
+    return repr(value) if len(value) <= width else f"'{value[:width]}...' ({len(value)} characters)"
+
+
 def _err(message: str, mark, file: str, hint: str | None = None) -> SpecError:
     loc = Location(file, mark.line + 1, mark.column + 1) if mark is not None else Location(file)
     return SpecError(message, loc, hint=hint)
@@ -150,13 +155,13 @@ class _Builder:
             return None
         if tag == "tag:yaml.org,2002:bool":
             if v.lower() not in ("true", "false"):
-                raise _err(f"'{v}' is not a boolean", node.start_mark, self.smap.file)
+                raise _err(f"{_shown(v)} is not a boolean", node.start_mark, self.smap.file)
             return v.lower() == "true"
         if tag == "tag:yaml.org,2002:int":
             try:
                 return int(v, 0) if v.startswith(("0o", "0x")) else int(v)
             except ValueError:
-                raise _err(f"'{v}' is not an integer", node.start_mark, self.smap.file) from None
+                raise _err(f"{_shown(v)} is not an integer Python can read", node.start_mark, self.smap.file) from None
         low = v.lower()
         if low.endswith(".inf"):
             return -math.inf if low.startswith("-") else math.inf
@@ -165,7 +170,7 @@ class _Builder:
         try:
             return float(v)
         except ValueError:
-            raise _err(f"'{v}' is not a number", node.start_mark, self.smap.file) from None
+            raise _err(f"{_shown(v)} is not a number", node.start_mark, self.smap.file) from None
 
 
 def parse_text(text: str, file: str, json_mode: bool = False) -> tuple[Any, SourceMap]:
@@ -176,6 +181,8 @@ def parse_text(text: str, file: str, json_mode: bool = False) -> tuple[Any, Sour
         except json.JSONDecodeError as e:
             raise SpecError(f"invalid JSON: {e.msg}", Location(file, e.lineno, e.colno),
                             hint="check commas, quotes and brackets near this place") from None
+        except ValueError:  # a number of more digits than Python converts: the reader below locates it
+            pass
         text = text.replace("\t", " ")  # valid JSON has no raw tab inside strings; YAML refuses tabs
     smap = SourceMap(file, text)
     try:
@@ -184,6 +191,11 @@ def parse_text(text: str, file: str, json_mode: bool = False) -> tuple[Any, Sour
             node = loader.get_single_node()
         finally:
             loader.dispose()
+    except yaml.reader.ReaderError as e:  # a control character (NUL, form feed, ...), also in a comment
+        line = text.count("\n", 0, e.position) + 1
+        column = e.position - (text.rfind("\n", 0, e.position) + 1) + 1
+        raise SpecError(f"the character U+{e.character:04X} is not allowed in a spec (not even in a comment)",
+                        Location(file, line, column), hint="remove it; a spec is plain text") from None
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         msg = e.problem or "invalid YAML"

@@ -17,6 +17,7 @@ from hilo_cli.load.data_files import DataFiles
 from hilo_cli.load.overrides import apply_overrides
 from hilo_cli.load.source_map import SourceMap
 from hilo_cli.load.yaml_reader import load_bytes
+from hilo_cli.loop.limits import check_sizes
 from hilo_cli.model.build import build_model
 from hilo_cli.model.dynamic_model import DynamicModel
 from hilo_cli.model.plant import check_simulation
@@ -39,8 +40,9 @@ class Problem:
     functions: FunctionTable = BUILTINS  # what equation strings may call
 
 
-def load_problem(path: str | Path, overrides: list[str] | None = None) -> Problem:
-    """Load, validate and build a spec; every problem with it raises a located SpecError."""
+def load_problem(path: str | Path, overrides: list[str] | None = None, allow_large: bool = False) -> Problem:
+    """Load, validate and build a spec; every problem with it raises a located SpecError. Sizes beyond the
+    limits of loop/limits.py are errors unless ``allow_large``."""
     path = Path(path)
     data, smap, raw = load_bytes(path)
     if overrides:
@@ -49,7 +51,9 @@ def load_problem(path: str | Path, overrides: list[str] | None = None) -> Proble
     digest = hashlib.sha256(raw)
     for item in overrides or []:
         digest.update(b"\0--set " + item.encode())
-    return build_problem(spec, smap, path, digest.hexdigest())
+    problem = build_problem(spec, smap, path, digest.hexdigest())
+    check_sizes(problem, allow_large)
+    return problem
 
 
 def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str,

@@ -61,29 +61,39 @@ def _statements(spec: ModelSpec, smap: SourceMap) -> list[tuple[Statement, tuple
 
 
 def _sort_definitions(defs: dict, smap: SourceMap) -> list[str]:
-    """Definitions in an order where each comes after the definitions it uses; cycles are errors."""
+    """Definitions in an order where each comes after the definitions it uses; cycles are errors. A depth-first
+    walk with a stack of its own (a chain of thousands of definitions is no recursion)."""
     order: list[str] = []
-    state: dict[str, int] = {}
+    state: dict[str, int] = {}  # 1: on the path being walked, 2: placed
 
-    def visit(name: str, chain: list[str]):
-        if state.get(name) == 2:
-            return
-        if state.get(name) == 1:
-            cyc = chain[chain.index(name):] + [name]
-            stmt, path, text = defs[name]
-            raise SpecError(f"the definitions form a cycle: {' -> '.join(cyc)}",
-                            smap.locate(path, stmt.target_offset, text), dotted(path),
-                            hint="an intermediate may not depend on itself")
-        state[name] = 1
-        stmt = defs[name][0]
-        for n in names_in(stmt.rhs):
-            if n.name in defs:
-                visit(n.name, chain + [name])
-        state[name] = 2
-        order.append(name)
+    def uses(name: str):
+        return iter([n.name for n in names_in(defs[name][0].rhs) if n.name in defs])
 
-    for name in defs:
-        visit(name, [])
+    for root in defs:
+        if state.get(root) == 2:
+            continue
+        state[root] = 1
+        stack, path = [(root, uses(root))], [root]
+        while stack:
+            name, pending = stack[-1]
+            for dep in pending:
+                if state.get(dep) == 2:
+                    continue
+                if state.get(dep) == 1:
+                    cyc = path[path.index(dep):] + [dep]
+                    stmt, where, text = defs[dep]
+                    raise SpecError(f"the definitions form a cycle: {' -> '.join(cyc)}",
+                                    smap.locate(where, stmt.target_offset, text), dotted(where),
+                                    hint="an intermediate may not depend on itself")
+                state[dep] = 1
+                stack.append((dep, uses(dep)))
+                path.append(dep)
+                break
+            else:
+                stack.pop()
+                path.pop()
+                state[name] = 2
+                order.append(name)
     return order
 
 

@@ -34,6 +34,7 @@ def _finite(v: Any, what: str) -> float:
     return float(v)
 
 
+MAX_MATRIX_SIDE = 10_000  # rows or columns of a matrix written as eye(n) or zeros(n, m)
 MATRIX_CALL = re.compile(r"^\s*(diag|eye|zeros)\s*\((.*)\)\s*$")
 
 
@@ -74,6 +75,9 @@ def check_matrix(v: Any) -> Any:
             raise PydanticCustomError("matrix", "{got} needs finite numeric arguments", {"got": repr(v)})
         if name in ("eye", "zeros") and not all(a.is_integer() and a >= 0 for a in args):
             raise PydanticCustomError("matrix", "{got} needs whole-number sizes", {"got": repr(v)})
+        if name in ("eye", "zeros") and (max(args) > MAX_MATRIX_SIDE or math.prod(args) > MAX_MATRIX_SIDE ** 2):
+            raise PydanticCustomError("matrix", "{got} is larger than hilo builds: at most {n} rows and columns",
+                                      {"got": repr(v)[:40], "n": MAX_MATRIX_SIDE})
         return v
     if isinstance(v, dict):
         if "file" not in v or not set(v) <= {"file", "array"} or not all(isinstance(x, str) for x in v.values()):

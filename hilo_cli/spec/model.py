@@ -78,8 +78,9 @@ class Model(Strict):
     time: Literal["continuous", "discrete"] = Field(
         "continuous", description="continuous: equations are 'dx/dt = ...' (and '0 = ...' for algebraic "
                                   "variables); discrete: 'x(k+1) = ...'. Default: continuous.")
-    dt: float = Field(gt=0, description="Sampling time in seconds (all times in hilo are seconds): the "
-                                        "controller's step and the simulation step. Required.")
+    dt: float = Field(gt=0, le=1e6, description="Sampling time in seconds (all times in hilo are seconds): the "
+                                                 "controller's step and the simulation step; at most 1e6. "
+                                                 "Required.")
     states: Variables = Field(description="Differential (or discrete) states by name, in order.")
     inputs: Variables = Field(default_factory=dict, description="Inputs by name, in order. Default: none.")
     algebraic: Variables = Field(default_factory=dict, description="Algebraic variables z of a semi-explicit "

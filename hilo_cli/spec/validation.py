@@ -70,6 +70,12 @@ def _unwrap(tp: Any) -> Any:
         return tp
 
 
+def _got(value: Any, width: int = 60) -> str:
+    """A value for a message, cut short when long."""
+    text = repr(value)
+    return text if len(text) <= width else f"{text[:width]}... ({len(text)} characters)"
+
+
 def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
     loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
     if len(loc) > 1 and loc[0] == "controller" and loc[1] in CONTROLLER_TYPES:
@@ -96,9 +102,9 @@ def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
                          hint=f"add '{loc[-1]}:' here")
     if typ == "literal_error":
         expected = err.get("ctx", {}).get("expected", "")
-        return SpecError(f"expected {expected}, got {got!r}", smap.locate(loc), dotted(loc))
+        return SpecError(f"expected {expected}, got {_got(got)}", smap.locate(loc), dotted(loc))
     if typ in _TYPE_WORDS:
-        shown = repr(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
+        shown = _got(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
                                                                     else "a list")
         return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), dotted(loc))
     if typ == "solver_option":
@@ -112,7 +118,7 @@ def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
                          smap.locate(loc), dotted(loc))
     if typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal", "string_pattern_mismatch",
                "string_too_long"):
-        return SpecError(f"{err['msg'].lower()}, got {got!r}", smap.locate(loc), dotted(loc))
+        return SpecError(f"{err['msg'].lower()}, got {_got(got)}", smap.locate(loc), dotted(loc))
     msg = err["msg"]
     for prefix in ("Value error, ", "Assertion failed, "):
         msg = msg.removeprefix(prefix)

@@ -1,0 +1,32 @@
+"""How big a problem hilo sets up without being asked: the sizes a spec implies are estimated when it is loaded
+(nothing built yet), and a spec beyond a limit is refused at the place that makes it big, unless the command
+runs with --allow-large. The limits keep a student's typo (horizon: 100000) from exhausting the memory or the
+afternoon of whoever runs it; docs/security.md lists them."""
+
+from __future__ import annotations
+
+from hilo_cli.control.base import Size, kind_of
+from hilo_cli.errors import SpecError, dotted
+
+MAX_TRAJECTORY_VALUES = 20_000_000  # numbers in trajectory.csv (about 400 MB of text)
+
+
+def simulation_sizes(problem) -> list[Size]:
+    m, steps = problem.model, problem.spec.simulation.steps
+    columns = 1 + m.nx + m.nz + m.nu + len(m.outputs)
+    return [Size("the numbers of trajectory.csv", (steps + 1) * columns, MAX_TRAJECTORY_VALUES,
+                 ("simulation", "steps"))]
+
+
+def check_sizes(problem, allow_large: bool = False, more: list[Size] | None = None) -> None:
+    """SpecError for the first size beyond its limit, unless ``allow_large``."""
+    if allow_large:
+        return
+    sizes = simulation_sizes(problem) + list(more or [])
+    if problem.spec.controller is not None:
+        sizes += kind_of(problem.spec.controller).sizes(problem)
+    for s in sizes:
+        if s.amount > s.limit:
+            raise SpecError(f"{s.what} would be {s.amount:,}, more than hilo sets up without --allow-large "
+                            f"({s.limit:,})", problem.smap.locate(s.path), dotted(s.path),
+                            hint="make it smaller, or pass --allow-large if you mean it")
