@@ -82,6 +82,20 @@ CASES = [
     ("empty_vars.yaml", "10:23", "controller.stage_cost[0].vars: expected at least 1 item, got none"),
     ("codegen_name_host_board.yaml", "10:17", "codegen.name: the name host_board would overwrite"),
     ("table_header_only.yaml", "10:38", "header_only.csv: a table needs a header row and at least two rows"),
+    # names that would clash with columns hilo writes (duplicate columns in trajectory.csv before)
+    ("column_name_taken.yaml", "5:19", "'ref_x' is a column hilo writes into trajectory.csv itself"),
+    ("output_name_taken.yaml", "8:55", "the outputs of C are named y1..y1, and 'y1' is a name of the model"),
+    ("slack_column.yaml", "6:12", "'max_slack' is a column hilo writes into trajectory.csv itself"),
+    # limits (docs/security.md): tracebacks or memory exhaustion before
+    ("deep_nesting.yaml", "7:83", "brackets, signs, powers or calls nest more than 60 deep here"),
+    ("long_sum.yaml", "7:23", "the expression is too deep: more than 250 operators on one path"),
+    ("big_eye.yaml", "9:28", "'eye(1000000)' is larger than hilo builds: at most 10000 rows and columns"),
+    ("big_int.json", "1:44", "(5000 characters) is not an integer Python can read"),
+    ("form_feed.yaml", "3:13", "the character U+000C is not allowed in a spec (not even in a comment)"),
+    ("nul_byte.yaml", "3:13", "the character U+0000 is not allowed in a spec"),
+    ("big_dt.yaml", "4:7", "model.dt: input should be less than or equal to 1000000, got 1e+308"),
+    ("too_large_horizon.yaml", "10:35", "the NLP's variables would be 90,002, more than hilo sets up without "
+                                        "--allow-large (20,000)"),
 ]
 
 

@@ -22,6 +22,11 @@ from hilo_cli.model.matrices import model_matrix, to_array
 from hilo_cli.spec.model import Model as ModelSpec
 
 
+# the columns of trajectory.csv besides the model's own names (docs/results.md): no variable may take them
+RESULT_COLUMNS = {"t", "dt", "max_slack", "horizon_time", "pid_error", "pid_integral", "round_trip_ms",
+                  "board_ticks", "board_iterations", "board_status", "board_instructions", "tries"}
+
+
 def _check_declarations(spec: ModelSpec, smap: SourceMap, reserved: set) -> dict:
     """Every declared name once, none reserved; returns name -> kind."""
     kinds: dict[str, str] = {}
@@ -31,6 +36,11 @@ def _check_declarations(spec: ModelSpec, smap: SourceMap, reserved: set) -> dict
             if name in reserved or name == "dt":
                 raise SpecError(f"'{name}' is reserved (a function, a constant or time) and cannot be "
                                 f"declared", smap.locate(path, key=True), dotted(path), hint="choose another name")
+            if name in RESULT_COLUMNS or name.startswith("ref_"):
+                raise SpecError(f"'{name}' is a column hilo writes into trajectory.csv itself and cannot be "
+                                f"declared", smap.locate(path, key=True), dotted(path),
+                                hint="choose another name" + (" (ref_<name> holds the reference of <name>)"
+                                                              if name.startswith("ref_") else ""))
             if name in kinds:
                 raise SpecError(f"'{name}' is already declared under {kinds[name]}", smap.locate(path, key=True),
                                 dotted(path), hint="each name is declared once")
@@ -265,4 +275,9 @@ def _linear(spec, smap, files, x, u, outputs):
     D = np.zeros((ny, nu)) if lin.D is None else model_matrix(lin.D, (ny, nu), "D", smap,
                                                               ("model", "linear", "D"), files)
     h = ca.mtimes(ca.DM(C), x) + (ca.mtimes(ca.DM(D), u) if nu else 0)
-    return f, h, [f"y{i + 1}" for i in range(ny)]
+    names = [f"y{i + 1}" for i in range(ny)]
+    taken = [n for n in names if n in spec.states or n in spec.inputs or n in spec.parameters]
+    if taken:
+        raise SpecError(f"the outputs of C are named y1..y{ny}, and '{taken[0]}' is a name of the model already",
+                        smap.locate(("model", "linear", "C")), "model.linear.C", hint=f"rename '{taken[0]}'")
+    return f, h, names
