@@ -211,3 +211,29 @@ def test_generated_files_do_not_depend_on_where_the_spec_is(tmp_path, monkeypatc
                      for p in sorted((tmp_path / f"out{i}").rglob("*")) if p.is_file()})
     assert len(outs[0]) == 15 and outs[0] == outs[1] == outs[2]
     assert all(b"car.yaml" not in body and str(tmp_path).encode() not in body for body in outs[0].values())
+
+
+def test_nothing_a_spec_path_or_name_holds_reaches_make_or_a_comment(tmp_path, monkeypatch):
+    """A folder named 'x*/' and a spec file whose name holds a newline and $(shell touch X): the generated files
+    name neither, and make builds them without running anything of it (it ran under make before)."""
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli.app import app
+
+    evil_dir = tmp_path / "x*"  # '*/' closes a C comment
+    evil_dir.mkdir()
+    spec = evil_dir / "car\n$(shell touch X)\n.yaml"
+    spec.write_text((PROBLEMS / "lateral_car_hil.yaml").read_text())
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["codegen", str(spec), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    for f in out.rglob("*"):
+        if f.is_file():
+            text = f.read_text()
+            assert "$(shell" not in text and "x*/" not in text and str(tmp_path) not in text, f
+            for comment in re.findall(r"/\*.*?\*/", text, flags=re.S):  # every C comment closes where it should
+                assert "/*" not in comment[2:], f
+    subprocess.run(["make", "-C", str(out)], check=True, capture_output=True)
+    assert (out / "liblateral_car_hil.so").exists()
+    assert not any(p.name == "X" for p in tmp_path.rglob("X")) and not (out / "X").exists()
