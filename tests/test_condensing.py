@@ -111,7 +111,7 @@ def test_affine_model_condenses_to_the_same_qp():
 def test_affine_model_generated_solver_gives_the_sparse_closed_loop(method, tmp_path, monkeypatch):
     """solver: generated (the C code that hilo codegen and hilo hil emit) on the affine model: the closed loop
     of the sparse linear MPC (before the fix the generated loop stopped at p = 0.92 instead of 1)."""
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path))
+    monkeypatch.setenv("HILO_CACHE_DIR", str(tmp_path))
     extra = "" if method == "dual_active_set" else "  method: fgm\n  outer: 30\n  inner: 200\n  tol: 1e-3\n"
     sparse = run_closed_loop(problem_from_text(AFFINE))
     gen = run_closed_loop(problem_from_text(AFFINE.replace("  R: 0.1\n", "  R: 0.1\n  solver: {name: generated}\n")

@@ -259,7 +259,7 @@ def test_every_solver_finds_the_exact_bike_closed_loop(solver):
 
 
 def test_compiled_step_gives_the_same_loop(tmp_path, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path))
+    monkeypatch.setenv("HILO_CACHE_DIR", str(tmp_path))
     over = ["simulation.steps=50", "model.discretization.method=rk4", "controller.solver.name=sqpmethod"]
     ref = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over))
     comp = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over + ["controller.solver.compile=true"]))

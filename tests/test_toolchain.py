@@ -18,7 +18,7 @@ SOURCE = {"f.c": "int f(void) { return 41 + 1; }\n"}
 
 
 def test_library_is_reused_only_for_the_same_sources_compiler_and_flags(tmp_path, monkeypatch):
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("HILO_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("CC", raising=False)
     a = compile_library(SOURCE, "f.c", "libf.so", ("-O2",))
     before = a.stat().st_mtime_ns
@@ -59,7 +59,7 @@ def test_native_target_is_part_of_the_key():
                             "controller.solver.compile=true"])])
 def test_validate_compiles_nothing(tmp_path, monkeypatch, spec, sets):
     cache = tmp_path / "cache"
-    monkeypatch.setenv("HILO_CACHE", str(cache))
+    monkeypatch.setenv("HILO_CACHE_DIR", str(cache))
     args = ["validate", str(PROBLEMS / spec)]
     for s in sets:
         args += ["--set", s]
@@ -76,7 +76,7 @@ def test_two_generated_solvers_of_one_spec_keep_their_own_warm_start(tmp_path, m
     from hilo_cli.embedded.codegen import Settings
     from hilo_cli.loop.problem import load_problem
 
-    monkeypatch.setenv("HILO_CACHE", str(tmp_path))
+    monkeypatch.setenv("HILO_CACHE_DIR", str(tmp_path))
     qp = condense_controller(load_problem(PROBLEMS / "lateral_car_hil.yaml"))
     a, b = (load_generated(qp, "same", Settings(precision="double")) for _ in range(2))
     x = [0.3, 0.0, 0.0]
@@ -86,3 +86,36 @@ def test_two_generated_solvers_of_one_spec_keep_their_own_warm_start(tmp_path, m
     b.init()
     _, _, warm_again = a.solve(x)
     assert cold > 1 and warm == warm_again == 1
+
+
+def test_cache_folder_is_chosen_by_hilo_cache_dir_then_xdg_then_home(tmp_path, monkeypatch):
+    """Issue 9, class 10: the compile cache went to ~/.cache/hilo whatever the environment said."""
+    from hilo_cli.embedded.toolchain import cache_dir
+
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("HILO_CACHE_DIR")
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    assert cache_dir() == tmp_path / "home" / ".cache" / "hilo"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir() == tmp_path / "xdg" / "hilo"
+    monkeypatch.setenv("HILO_CACHE_DIR", str(tmp_path / "sandbox"))
+    lib = compile_library(SOURCE, "f.c", "libf.so", ("-O2",))
+    assert lib.is_relative_to(tmp_path / "sandbox")
+    assert not (tmp_path / "xdg").exists() and not (tmp_path / "home").exists()
+    assert stat.S_IMODE((tmp_path / "sandbox").stat().st_mode) == 0o700
+
+
+def test_a_cache_others_can_write_is_refused(tmp_path, monkeypatch):
+    """A library in the cache is loaded into hilo: a cache that other users can write would let them run code
+    as whoever runs hilo, so it is refused, not used."""
+    from hilo_cli.errors import ToolchainError
+
+    monkeypatch.delenv("CC", raising=False)
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("HILO_CACHE_DIR", str(shared))
+    with pytest.raises(ToolchainError, match="can be written by other users"):
+        compile_library(SOURCE, "f.c", "libf.so", ("-O2",))
+    assert not (shared / "lib").exists()

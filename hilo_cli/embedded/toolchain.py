@@ -38,10 +38,26 @@ def c_compiler() -> tuple[str, ...]:
 
 
 def cache_dir() -> Path:
-    """$HILO_CACHE, else $XDG_CACHE_HOME/hilo, else ~/.cache/hilo."""
-    base = os.environ.get("HILO_CACHE") or os.path.join(os.environ.get("XDG_CACHE_HOME") or
-                                                        os.path.expanduser("~/.cache"), "hilo")
-    return Path(base)
+    """Where compiled libraries are kept: $HILO_CACHE_DIR (or its older name $HILO_CACHE), else
+    $XDG_CACHE_HOME/hilo, else ~/.cache/hilo. Only `hilo run` with `compile: true` or the lmpc solver
+    'generated', and `hilo hil`, write there."""
+    base = os.environ.get("HILO_CACHE_DIR") or os.environ.get("HILO_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "hilo")
+    return Path(base).absolute()
+
+
+def private_folder(path: Path) -> Path:
+    """``path`` created (mode 0700) where it is missing, and refused when another user owns it or others may
+    write into it: a library there is loaded into hilo, so whoever can replace it runs code as the user."""
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    st = path.stat()
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise ToolchainError(f"the compile cache {path} belongs to another user: set HILO_CACHE_DIR to a folder "
+                             "of your own")
+    if st.st_mode & 0o022:
+        raise ToolchainError(f"the compile cache {path} can be written by other users (mode "
+                             f"{st.st_mode & 0o777:o}): chmod go-w it or set HILO_CACHE_DIR to a private folder")
+    return path
 
 
 def _run(argv: list[str], **kw) -> subprocess.CompletedProcess:
@@ -78,11 +94,12 @@ def compile_library(sources: dict[str, str], main: str, lib_name: str, flags: tu
     folder, so parallel runs never see half of either."""
     cc = c_compiler()
     flags = tuple(flags) + ("-fPIC", "-shared")
-    folder = cache_dir() / "lib" / cache_key(sources, cc, flags, libs)
+    root = private_folder(cache_dir())
+    folder = root / "lib" / cache_key(sources, cc, flags, libs)
     lib = folder / lib_name
     if lib.exists():
         return lib
-    folder.mkdir(parents=True, exist_ok=True)
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
         for name, text in sources.items():
             Path(tmp, name).write_text(text, encoding="utf-8")
