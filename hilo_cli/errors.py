@@ -14,6 +14,7 @@ escapes is an internal error (exit code 3, the traceback written to a file).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 EXIT_RUN_FAILED = 1
@@ -21,6 +22,15 @@ EXIT_SPEC_ERROR = 2
 EXIT_INTERNAL_ERROR = 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT
 EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+_BREAKS = re.compile(r"[\x00-\x1f\x7f\x85\u2028\u2029]")
+
+
+def one_line(text: str) -> str:
+    """``text`` with control characters and line breaks written as escapes (a form feed as \\x0c), so that
+    a value from a spec or a file name can never split a message over lines."""
+    return _BREAKS.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
 
 
 @dataclass(frozen=True)
@@ -70,7 +80,7 @@ class SpecError(HiloError, ValueError):
         text = f"{head}{where}{self.message}"
         if self.hint:
             text += f" (hint: {self.hint})"
-        return text
+        return one_line(text)
 
     def __str__(self) -> str:
         return self.format()

@@ -1,5 +1,6 @@
 """Malformed specs: each gives file:line:column, a message naming the problem, exit code 2, no traceback."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -91,6 +92,7 @@ CASES = [
     ("long_sum.yaml", "7:23", "the expression is too deep: more than 250 operators on one path"),
     ("big_eye.yaml", "9:28", "'eye(1000000)' is larger than hilo builds: at most 10000 rows and columns"),
     ("big_int.json", "1:44", "(5000 characters) is not an integer Python can read"),
+    ("control_char_in_value.yaml", "11:9", r"unknown controller type 'lqr\x0cx\nthen'; expected one of"),
     ("form_feed.yaml", "3:13", "the character U+000C is not allowed in a spec (not even in a comment)"),
     ("nul_byte.yaml", "3:13", "the character U+0000 is not allowed in a spec"),
     ("big_dt.yaml", "4:7", "model.dt: input should be less than or equal to 1000000, got 1e+308"),
@@ -113,6 +115,8 @@ def test_bad_spec(name, where, message):
     first = result.output.strip().splitlines()[0]
     assert first.startswith(f"error: {path}:{where}: "), first
     assert message in result.output
+    for line in result.output.strip().splitlines():  # one line per problem, each located
+        assert re.match(rf"error: {re.escape(str(path))}:\d+:\d+: ", line), line
     assert "Traceback" not in result.output
 
 

@@ -1,0 +1,12 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {}, v: {}}
+  inputs: {a: {min: -1, max: 1}}
+  equations: |
+    dx/dt = v
+    dv/dt = a
+controller:
+  type: "lqr\fx\nthen"
+  stage_cost: [{var: v}]
