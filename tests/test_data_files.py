@@ -1,5 +1,7 @@
 """Data files a spec names: one reader for CSV and NPZ, read once when the spec is loaded, located errors."""
 
+import zipfile
+
 import numpy as np
 import pytest
 
@@ -77,7 +79,10 @@ def test_every_file_is_read_once_at_load(tmp_path, monkeypatch):
     ("csv:1,nan\n0,1\n", "{file: A.csv}", "A.csv: it holds NaN or infinite values"),
     ("npz2", "{file: A.npz}", "A.npz: the archive holds 2 arrays (A, B); name one with 'array'"),
     ("npz2", "{file: A.npz, array: C}", "A.npz: no array 'C' in the archive (it holds A, B)"),
-    ("npzobj", "{file: A.npz}", "A.npz: not a readable NPZ file"),
+    ("npzobj", "{file: A.npz}", "A.npz: member 'A.npy' holds Python objects, not numbers"),
+    ("npzbomb", "{file: A.npz}", "A.npz: member 'A.npy' unpacks to 800000128 bytes; at most 10000000 numbers"),
+    ("npzshape", "{file: A.npz}", "A.npz: the archive declares more than 10000000 numbers"),
+    ("npzjunk", "{file: A.npz}", "A.npz: not a readable NPZ file"),
     ("csv:1,2\n", "{file: ../A.csv}", "'../A.csv' points outside the spec's folder"),
 ])
 def test_bad_data_files_are_located_spec_errors(tmp_path, content, a, message):
@@ -85,6 +90,18 @@ def test_bad_data_files_are_located_spec_errors(tmp_path, content, a, message):
         (tmp_path / "A.csv").write_text(content[4:])
     elif content == "npz2":
         np.savez(tmp_path / "A.npz", A=A, B=B)
+    elif content == "npzbomb":  # 100M zeros: 800 MB unpacked from under 1 MB, refused before it is unpacked
+        with zipfile.ZipFile(tmp_path / "A.npz", "w", zipfile.ZIP_DEFLATED) as z, z.open("A.npy", "w",
+                                                                                         force_zip64=True) as m:
+            np.lib.format.write_array_header_1_0(m, {"descr": "<f8", "fortran_order": False, "shape": (10**8,)})
+            for _ in range(100):
+                m.write(bytes(8_000_000))
+    elif content == "npzshape":  # a header that claims 10^12 numbers over a few bytes of data
+        with zipfile.ZipFile(tmp_path / "A.npz", "w") as z, z.open("A.npy", "w") as m:
+            np.lib.format.write_array_header_1_0(m, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)})
+            m.write(bytes(64))
+    elif content == "npzjunk":
+        (tmp_path / "A.npz").write_bytes(b"PK\x03\x04" + bytes(100))
     else:
         np.savez(tmp_path / "A.npz", A=np.array([{"a": 1}], dtype=object))  # a pickle: never loaded
     (tmp_path / "sub").mkdir()

@@ -10,6 +10,8 @@ or a table by the spec path of the value that named the file; they never see a p
 from __future__ import annotations
 
 import csv
+import math
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +22,7 @@ from hilo_cli.load.source_map import SourceMap
 
 MAX_ROWS = 100_000
 MAX_FILE_BYTES = 50_000_000
+MAX_NUMBERS = 10_000_000  # in one file, after decompression (an NPZ may be compressed)
 
 
 @dataclass(frozen=True)
@@ -109,12 +112,35 @@ def _read_csv(full: Path) -> Table:
     return Table(columns, values)
 
 
+def _check_npz_sizes(full: Path) -> None:
+    """Every member's declared sizes, read from the zip directory and the .npy headers before anything is
+    decompressed: a small archive may claim (or unpack to) gigabytes."""
+    with zipfile.ZipFile(full) as z:
+        total = 0
+        for info in z.infolist():
+            if info.file_size > 8 * MAX_NUMBERS + 4096:
+                raise _Bad(f"member '{info.filename[:60]}' unpacks to {info.file_size} bytes; at most "
+                           f"{MAX_NUMBERS} numbers a file")
+            with z.open(info) as member:
+                version = np.lib.format.read_magic(member)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+            if dtype.hasobject:
+                raise _Bad(f"member '{info.filename[:60]}' holds Python objects, not numbers")
+            total += math.prod(shape)
+            if total > MAX_NUMBERS:
+                raise _Bad(f"the archive declares more than {MAX_NUMBERS} numbers")
+
+
 def _read_npz(full: Path, ref: DataRef) -> Table:
     try:
+        _check_npz_sizes(full)
         with np.load(full, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as e:
-        raise _Bad(f"not a readable NPZ file ({e})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError) as e:
+        raise _Bad(f"not a readable NPZ file ({str(e)[:200]})") from None
     if not arrays:
         raise _Bad("the archive holds no arrays")
     for k, a in arrays.items():
