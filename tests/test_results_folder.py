@@ -57,6 +57,25 @@ def test_its_own_folders_are_replaced_and_earlier_results_too(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old", "r"]  # no hidden folder left behind
 
 
+def test_codegen_writes_only_into_a_folder_of_its_own(tmp_path):
+    """`hilo codegen --out` wrote its Makefile and sources into any folder, over a project's own files."""
+    lmpc = str(PROBLEMS / "lateral_car_hil.yaml")
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "Makefile").write_text("all:\n\techo mine\n")
+    r = CliRunner().invoke(app, ["codegen", lmpc, "--out", str(project)])
+    assert r.exit_code == 2 and "holds files that hilo did not write" in r.output, r.output
+    assert sorted(os.listdir(project)) == ["Makefile"] and "mine" in (project / "Makefile").read_text()
+    out = tmp_path / "gen"
+    assert CliRunner().invoke(app, ["codegen", lmpc, "--out", str(out)]).exit_code == 0
+    first = sorted(p.relative_to(out).as_posix() for p in out.rglob("*"))
+    assert MARKER in first and "Makefile" in first
+    os.remove(out / MARKER)  # what an earlier hilo wrote: only files codegen writes, so it may be replaced
+    assert CliRunner().invoke(app, ["codegen", lmpc, "--out", str(out)]).exit_code == 0
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == first
+    assert sorted(os.listdir(tmp_path)) == ["gen", "project"]
+
+
 def test_the_swap_and_the_leftovers_of_killed_runs(tmp_path):
     out = tmp_path / "r"
     assert run("--out", str(out)).exit_code == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import List, Optional
 
@@ -31,7 +32,8 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
     The files depend on the spec's content only, not on where it lies."""
     from hilo_cli.control.condensing import condense_controller
     from hilo_cli.embedded.c_project import render_project
-    from hilo_cli.embedded.codegen import Settings, solver_name, source_text, write
+    from hilo_cli.embedded.codegen import Settings, earlier_output, solver_name, source_text, write
+    from hilo_cli.output.folder import check_target, publish, staging
 
     sets = list(set_ or [])
     for key, val in (("method", method), ("precision", precision), ("outer", outer), ("inner", inner)):
@@ -41,6 +43,13 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
     name = solver_name(problem.spec)
     files = render_project(condense_controller(problem), name, source_text(problem.spec.name, problem.sha256),
                            Settings.from_spec(problem.spec.codegen))
-    write(files, out)
+    folder = check_target(out, earlier=lambda d: earlier_output(d, files))
+    tmp = staging(folder)
+    try:
+        write(files, tmp)
+        publish(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     typer.echo(f"wrote {len(files)} files to {out}: {name}.h, {name}.c ({problem.spec.codegen.method}, "
                f"{problem.spec.codegen.precision}); make -C {out} builds the host library, make firmware the M4F one")

@@ -14,6 +14,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Callable
 
 from hilo_cli import __version__
 from hilo_cli.errors import Location, SpecError
@@ -21,8 +22,10 @@ from hilo_cli.errors import Location, SpecError
 MARKER = ".hilo-results"
 
 
-def check_target(out_dir: Path, flag: str = "--out") -> Path:
-    """The folder hilo may write results to: new, empty, or one it wrote before (SpecError, exit 2, else)."""
+def check_target(out_dir: Path, flag: str = "--out", earlier: Callable[[Path], bool] | None = None) -> Path:
+    """The folder hilo may write results to: new, empty, or one it wrote before (SpecError, exit 2, else).
+    ``earlier(folder)`` says whether a folder without the marker is what an earlier hilo wrote there (by
+    default: results of `hilo run`)."""
     out_dir = Path(out_dir)
     where = Location(f"{flag} {out_dir}")
     full = Path(os.path.abspath(out_dir))
@@ -38,7 +41,8 @@ def check_target(out_dir: Path, flag: str = "--out") -> Path:
     if full.is_symlink() or (full.exists() and not full.is_dir()):
         raise SpecError("there is a file (or a link) of that name; hilo writes a folder there", where,
                         hint="choose another --out, or move the file")
-    if full.is_dir() and not (full / MARKER).is_file() and any(full.iterdir()) and not _earlier_results(full):
+    if full.is_dir() and not (full / MARKER).is_file() and any(full.iterdir()) and \
+            not (earlier or _earlier_results)(full):
         raise SpecError("the folder exists and holds files that hilo did not write (it has no "
                         f"{MARKER}); hilo replaces only folders of its own results", where,
                         hint="choose another --out, or empty or delete the folder yourself")
@@ -61,7 +65,7 @@ def staging(out_dir: Path) -> Path:
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     clean_leftovers(out_dir)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-{os.getpid()}-", dir=out_dir.parent))
-    (tmp / MARKER).write_text(f"results written by hilo {__version__}\n", encoding="utf-8")
+    (tmp / MARKER).write_text(f"written by hilo {__version__}; hilo may replace this folder\n", encoding="utf-8")
     return tmp
 
 
