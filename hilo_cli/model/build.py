@@ -21,7 +21,6 @@ from hilo_cli.model.dynamic_model import DynamicModel
 from hilo_cli.model.matrices import model_matrix, to_array
 from hilo_cli.spec.model import Model as ModelSpec
 
-
 # the columns of trajectory.csv besides the model's own names (docs/results.md): no variable may take them
 RESULT_COLUMNS = {"t", "dt", "max_slack", "horizon_time", "pid_error", "pid_integral", "round_trip_ms",
                   "board_ticks", "board_iterations", "board_status", "board_instructions", "tries"}

@@ -87,6 +87,7 @@ def markdown_reference() -> str:
             lines.append(f"| `{name}` | {_type_name(tp)} | {default} | {desc} |")
         lines.append("")
     lines += _language_section()
+    lines += [""] + _options_section()
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -111,3 +112,40 @@ def _language_section() -> list[str]:
         "  `0 = ...` (algebraic equation of a DAE), `name = ...` (an intermediate definition, in any order).",
         "- HILO-MPC's strings are accepted as they are: `v(t)` and `a(k)` mean `v` and `a`.",
     ]
+
+
+def _kind_text(kind: tuple) -> str:
+    import math
+
+    if kind[0] == "float":
+        _, lo, hi, closed = kind
+        if lo == -math.inf:
+            return "number"
+        text = f"number {'>=' if closed else '>'} {lo:g}"
+        return text + (f", <= {hi:g}" if hi < math.inf else "")
+    if kind[0] == "int":
+        return f"integer {kind[1]}..{kind[2]}"
+    if kind[0] == "bool":
+        return "true/false"
+    return " \\| ".join(f"`{v}`" for v in kind[1])
+
+
+def _options_section() -> list[str]:
+    from hilo_cli.spec.solver_options import NLP_SOLVERS, QP_SOLVERS, REFUSED
+
+    lines = ["## Solver options", "",
+             "`controller.solver.options`, of NMPC and of linear MPC, takes only these options; anything else",
+             "is an error at its key. None of them can name a file, a library or code",
+             "(docs/security.md). Refused by name, for every solver: " +
+             ", ".join(f"`{k}`" for k in sorted(REFUSED)) + ".", ""]
+    for title, table in (("NMPC", NLP_SOLVERS), ("linear MPC", QP_SOLVERS)):
+        for solver, (plain, prefixed) in table.items():
+            if not plain and not prefixed:
+                continue
+            lines += [f"### {solver} ({title})", "", "| value | options |", "| --- | --- |"]
+            prefix = f"{solver}." if table is QP_SOLVERS and prefixed else ""
+            by_kind: dict[str, list[str]] = {}
+            for name, kind in {**plain, **prefixed}.items():
+                by_kind.setdefault(_kind_text(kind), []).append(f"`{prefix}{name}`")
+            lines += [f"| {k} | {', '.join(names)} |" for k, names in by_kind.items()] + [""]
+    return lines

@@ -149,6 +149,6 @@ def option_problem(solver: str, key: str, value: Any, table: dict) -> str | None
         close = difflib.get_close_matches(name, list(allowed), n=1, cutoff=0.6)
         form = f" (written {solver}.<name>)" if prefixed and table is QP_SOLVERS else ""
         return f"'{key}' is not an option hilo lets a spec set for {solver}{form}: " + \
-            (f"did you mean '{close[0]}'?" if close else "docs/security.md lists those it does")
+            (f"did you mean '{close[0]}'?" if close else "docs/spec-reference.md lists those it does")
     expected = _check_value(allowed[name], value)
     return None if expected is None else f"option '{key}' expects {expected}, got {value!r}"
