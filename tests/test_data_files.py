@@ -4,7 +4,9 @@ import zipfile
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
+from hilo_cli.cli.app import app
 from hilo_cli.errors import SpecError
 from hilo_cli.load import data_files
 from hilo_cli.loop.closed_loop import run_closed_loop
@@ -110,3 +112,27 @@ def test_bad_data_files_are_located_spec_errors(tmp_path, content, a, message):
         problem_from_text(spec(a), base_dir=base)
     assert message in e.value.format()
     assert e.value.format().startswith("test.yaml:9:15: model.linear.A.file: ")  # where the file is named
+
+
+@pytest.mark.parametrize("case,a,message", [
+    ("nul", '{file: "A\\0.csv"}', "is no usable path"),
+    ("long", "{file: " + "a" * 5000 + ".csv}", "is no usable path"),
+    ("loop", "{file: loop.csv}", "is no usable path"),
+    ("cell", "{file: A.csv}", "A.csv: cannot read it: field larger than field limit"),
+    ("huge", "{file: A.csv}", "A.csv: the file is 3000000000 bytes; a data file may be at most 50000000"),
+])
+def test_unusable_paths_and_oversized_files_are_located_errors(tmp_path, case, a, message):
+    """Issue 9, class 3: each of these was a traceback of `hilo validate` (a NUL byte, a 5,000-character
+    name, a loop of links, a 200k-character CSV cell, a sparse 3 GB file read whole)."""
+    if case == "loop":
+        (tmp_path / "loop.csv").symlink_to(tmp_path / "loop.csv")
+    elif case == "cell":
+        (tmp_path / "A.csv").write_text("1," + "1" * 200_000 + "\n0,1\n")
+    elif case == "huge":
+        with open(tmp_path / "A.csv", "wb") as fh:
+            fh.truncate(3_000_000_000)  # sparse: no disk space taken
+    (tmp_path / "test.yaml").write_text(spec(a))
+    r = CliRunner().invoke(app, ["validate", str(tmp_path / "test.yaml")])
+    assert r.exit_code == 2 and (r.exception is None or isinstance(r.exception, SystemExit)), r.output
+    assert len(r.output.strip().splitlines()) == 1 and message in r.output, r.output
+    assert r.output.startswith(f"error: {tmp_path / 'test.yaml'}:9:15: model.linear.A.file: "), r.output
