@@ -277,3 +277,19 @@ def test_an_internal_error_is_one_line_exit_3_and_a_file(monkeypatch, tmp_path):
 def test_a_user_error_is_not_an_internal_error():
     r = run("hil", BIKE)  # neither --port nor --emulate
     assert r.exit_code == 2 and r.output.strip() == "error: give either --port URL or --emulate qemu|host"
+
+
+def test_a_plant_that_blows_up_keeps_its_finished_steps(tmp_path):
+    """Issue 9, class 5: dx/dt = x^2 from x = 1 escapes to infinity at t = 1 (x = 1/(1 - t)). CVODES fails in
+    the step that reaches it; the run is marked failed (exit 1), and the steps before are written and are the
+    analytic solution (before: a CVODES traceback and nothing written)."""
+    spec = tmp_path / "blowup.yaml"
+    spec.write_text("hilo: 1\nname: blowup\nmodel:\n  dt: 0.1\n  states: {x: {}}\n  equations: 'dx/dt = x^2'\n"
+                    "  x0: {x: 1}\nsimulation: {steps: 20}\n")
+    r = run("run", str(spec), "--out", str(tmp_path / "out"), "--no-plots")
+    assert r.exit_code == 1 and "the plant's simulation failed in step 9" in r.output and "Traceback" not in r.output
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["success"] is False and s["status"] == "simulation_failure" and s["steps_completed"] == 9
+    rows = np.loadtxt(tmp_path / "out" / "trajectory.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows[:, 1], 1 / (1 - rows[:, 0]), rtol=1e-6)
+    assert rows[-1, 0] == pytest.approx(0.9)

@@ -163,3 +163,18 @@ def test_a_killed_long_run_keeps_its_last_checkpoint(tmp_path, sig):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "running" and s["success"] is False and s["steps_completed"] > 0
     assert len((out / "trajectory.csv").read_text().splitlines()) == s["steps_completed"] + 2
+
+
+def test_a_plot_that_fails_costs_no_data(tmp_path, monkeypatch):
+    """Issue 9, class 5: a figure matplotlib could not draw took the whole results folder with it."""
+    import hilo_cli.output.plots as plots
+
+    def broken(*a, **k):
+        raise ValueError("Unknown symbol: \\frac{\nsecond line")
+
+    monkeypatch.setattr(plots, "write_plots", broken)
+    r = CliRunner().invoke(app, ["run", SPEC, "--quiet", "--out", str(tmp_path / "r"), "--set", "simulation.steps=4"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["plots"] == [] and s["plot_error"] == "ValueError: Unknown symbol: \\frac{" and s["steps_completed"] == 4
+    assert len((tmp_path / "r" / "trajectory.csv").read_text().splitlines()) == 6

@@ -67,7 +67,8 @@ class Plant:
             dae["z"] = m.z
             dae["alg"] = ca.substitute(m.g, m.t, t0 + tau * dt)
         # an integration that blows up is reported once, as a failed run, not as a warning per evaluation
-        opts = {"abstol": abstol, "reltol": reltol, "max_num_steps": 100000, "show_eval_warnings": False}
+        opts = {"abstol": abstol, "reltol": reltol, "max_num_steps": 100000, "show_eval_warnings": False,
+                "disable_internal_warnings": True}
         intg = ca.integrator("plant", name, dae, 0.0, 1.0, opts)
         x, zg, u, p = ca.MX.sym("x", m.nx), ca.MX.sym("zg", m.nz), ca.MX.sym("u", m.nu), ca.MX.sym("p", m.np_)
         t, h = ca.MX.sym("t0"), ca.MX.sym("dt")
