@@ -54,8 +54,12 @@ def bvls_reference(A, B, Q, R, P, x0, N, lb, ub):
     import scipy.linalg as sl
     from scipy.optimize import lsq_linear
 
+    def root(M):  # L with L'L = M, for a positive semidefinite M too
+        w, V = np.linalg.eigh(np.asarray(M, float))
+        return np.diag(np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
     nx, nu = B.shape
-    LQ, LR, LP = sl.cholesky(Q), sl.cholesky(R), sl.cholesky(P)
+    LQ, LR, LP = root(Q), sl.cholesky(R), root(P)
     Phi = [np.linalg.matrix_power(A, k) for k in range(N + 1)]  # x_k = A^k x0 + sum_j A^(k-1-j) B u_j
     M, rhs = [], []
     for k in range(N + 1):

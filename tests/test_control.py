@@ -51,6 +51,23 @@ def test_linear_mpc_with_active_bounds_equals_exact_qp(solver, atol):
         np.testing.assert_allclose(c.predicted_inputs(), ref, atol=atol)
 
 
+@pytest.mark.parametrize("solver", ["daqp", "qpoases", "qrqp", "osqp", "hpipm"])
+def test_linear_mpc_with_weightless_states_equals_exact_qp(solver):
+    """Q and P singular (no weight on x2, a terminal weight on x1 only): the QP is convex only where the
+    dynamics hold. DAQP, the default, failed on it (status '0') and with it every step."""
+    Qs, Ps = np.diag([2.0, 0.0, 0.5]), np.diag([4.0, 0.0, 0.0])
+    spec = linear_spec(LMPC.replace("SOLVER", solver).replace(f"Q: {matrix_text(Q)}", f"Q: {matrix_text(Qs)}")
+                       .replace("P: dare", f"P: {matrix_text(Ps)}"), "min: -0.4, max: 0.3")
+    c = build_controller(problem_from_text(spec))
+    lb, ub = np.array([-0.4, -np.inf]), np.array([0.3, np.inf])
+    for x0 in ([3.0, -1.0, 2.0], [-2.5, 0.5, -1.0], [0.1, 0.2, -0.1]):
+        c.last = None
+        u, info = c.solve(np.array(x0))
+        assert info.success, info.status
+        ref = bvls_reference(A, B, Qs, R, Ps, np.array(x0), 10, lb, ub)
+        np.testing.assert_allclose(c.predicted_inputs(), ref, atol=1e-6 if solver in ("daqp", "qpoases") else 1e-3)
+
+
 def test_shipped_linear_mpc_problem():
     p = load_problem(PROBLEMS / "lmpc_double_integrator.yaml")
     res = run_closed_loop(p)

@@ -103,7 +103,15 @@ class LinearMPC(ControllerKind):
         if self.fix_by_bounds:
             rows, self.beq = rows[nx:, :], self.beq[nx:]
             opts.update({"N": N, "nx": [nx] * (N + 1), "nu": [nu] * N + [0], "ng": [0] * (N + 1)})
-        Hs = ca.DM(H)
+        # Zero weight on some states (Q or P singular) leaves the QP convex only on the set the dynamics allow;
+        # DAQP, qrqp and OSQP then fail. rho |A_eq w - b_eq|^2 is zero on that set, so adding it changes no
+        # solution and makes H positive definite (R is). HPIPM works on the stages and needs none of it.
+        self._Aeq, self.rho = rows, 0.0
+        if not self.fix_by_bounds and min(np.linalg.eigvalsh(d.Q).min(), np.linalg.eigvalsh(d.P).min()) <= \
+                1e-12 * max(np.abs(d.Q).max(), np.abs(d.P).max(), np.abs(d.R).max()):
+            self.rho = float(max(np.abs(d.Q).max(), np.abs(d.R).max(), np.abs(d.P).max()))
+            H = H + 2.0 * self.rho * (rows.T @ rows)
+        Hs = ca.DM(sp.csc_matrix(H))
         As = ca.DM(rows)
         self.solver = ca.conic("lmpc", solver, {"h": Hs.sparsity(), "a": As.sparsity()}, opts)
         self._H, self._A = Hs, As
@@ -140,8 +148,11 @@ class LinearMPC(ControllerKind):
         else:
             beq = beq.copy()
             beq[:self.nx] = x - self.xr
+        g, shift = self._g, 0.0
+        if self.rho:
+            g, shift = -2.0 * self.rho * (self._Aeq.T @ beq), self.rho * float(beq @ beq)
         start = time.perf_counter()
-        args = dict(h=self._H, g=self._g, a=self._A, lba=beq, uba=beq, lbx=lbw, ubx=ubw)
+        args = dict(h=self._H, g=g, a=self._A, lba=beq, uba=beq, lbx=lbw, ubx=ubw)
         if self.last is not None:
             args["x0"] = self.last
         sol = self.solver(**args)
@@ -152,7 +163,7 @@ class LinearMPC(ControllerKind):
         ok = bool(stats.get("success", False))
         status = str(stats.get("return_status", "ok" if ok else "failed"))
         u = w[self._u_cols[0]:self._u_cols[0] + self.nu] + self.ur
-        return u, SolveInfo(ok, status, int(stats.get("iter_count", -1)), elapsed, float(sol["cost"]))
+        return u, SolveInfo(ok, status, int(stats.get("iter_count", -1)), elapsed, float(sol["cost"]) + shift)
 
     def predicted_inputs(self) -> np.ndarray:
         return np.array([self.last[c:c + self.nu] for c in self._u_cols]) + self.ur
