@@ -92,6 +92,9 @@ CASES = [
     ("long_sum.yaml", "7:23", "the expression is too deep: more than 250 operators on one path"),
     ("big_eye.yaml", "9:28", "'eye(1000000)' is larger than hilo builds: at most 10000 rows and columns"),
     ("big_int.json", "1:44", "(5000 characters) is not an integer Python can read"),
+    ("nested_solver_option.yaml", "12:40", "controller.solver.options.daqp: expected a number, an integer, a "
+                                           "string or true or false, got a mapping (hint: a solver's own setting "
+                                           "is one key: 'daqp.<name>: value')"),
     ("control_char_in_value.yaml", "11:9", r"unknown controller type 'lqr\x0cx\nthen'; expected one of"),
     ("form_feed.yaml", "3:13", "the character U+000C is not allowed in a spec (not even in a comment)"),
     ("nul_byte.yaml", "3:13", "the character U+0000 is not allowed in a spec"),

@@ -25,6 +25,7 @@ HOSTILE = [
     "'" + "+".join(["x"] * 400) + "'", "'sin(x, x, x)'", "'x^^2'", "'1/0'", "'sqrt(-1)'", "'t'", "dt",
     "{output_file: /tmp/hilo-fuzz-out}", "{hsllib: x.so}", "{dump: true}", "{max_iter: -5}", "true", "no",
     "'\\u202e'", "10000000", "-3", "1.5", "'ref_x'", "{type: nmpc}", "{type: lqr}", "{type: lmpc, horizon: 0}",
+    "{daqp: {eps_prox: 1}}", "{tol: [1, 2]}", "{name: daqp, options: {osqp.eps_abs: 1}}", "{x: {min: 1, max: 0}}",
 ]
 KEYS = ["horizon", "steps", "dt", "min", "max", "weight", "ref", "expr", "integrator", "solver", "options", "name",
         "type", "x0", "equations", "Q", "R", "P", "x_ref", "u_ref", "method", "degree", "substeps", "tol", "path"]

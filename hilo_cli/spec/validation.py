@@ -23,6 +23,26 @@ _TYPE_WORDS = {
 }
 
 
+_MEMBERS = {"float", "int", "str", "bool"}  # what pydantic appends to a location for each member of a union
+
+
+def _merge_unions(errors: list[dict]) -> list[dict]:
+    """One error for a value that matched no member of a union of plain types (pydantic gives one per
+    member: 'expected a number', 'expected an integer', ... at the same key)."""
+    out, merged = [], {}
+    for err in errors:
+        loc = err["loc"]
+        if loc and loc[-1] in _MEMBERS and err["type"] in _TYPE_WORDS:
+            words = _TYPE_WORDS[err["type"]]
+            if loc[:-1] in merged:
+                if words not in merged[loc[:-1]]["words"]:
+                    merged[loc[:-1]]["words"].append(words)
+                continue
+            err = merged[loc[:-1]] = {**err, "loc": loc[:-1], "words": [words]}
+        out.append(err)
+    return out
+
+
 def _fields_at(model: type[BaseModel], loc: tuple, tag: str | None = None) -> list[str]:
     """The field names allowed at ``loc`` inside ``model`` (for 'did you mean'); ``tag`` picks the member of
     the controller union."""
@@ -106,7 +126,11 @@ def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
     if typ in _TYPE_WORDS:
         shown = _got(got) if not isinstance(got, (dict, list)) else ("a mapping" if isinstance(got, dict)
                                                                     else "a list")
-        return SpecError(f"expected {_TYPE_WORDS[typ]}, got {shown}", smap.locate(loc), dotted(loc))
+        words = err.get("words", [_TYPE_WORDS[typ]])
+        expected = words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+        hint = f"a solver's own setting is one key: '{loc[-1]}.<name>: value'" \
+            if len(loc) > 1 and loc[-2] == "options" and isinstance(got, dict) else None
+        return SpecError(f"expected {expected}, got {shown}", smap.locate(loc), dotted(loc), hint=hint)
     if typ == "solver_option":
         key = err["ctx"]["option"]
         where = loc + (key,)
@@ -140,6 +164,11 @@ def parse_spec(data: Any, smap: SourceMap) -> Spec:
     except ValidationError as e:
         ctrl = data.get("controller")
         tag = ctrl.get("type") if isinstance(ctrl, dict) else None
-        errors = [_one(err, smap, tag) for err in e.errors(include_url=False)]
+        errors, seen = [], set()
+        for err in _merge_unions(e.errors(include_url=False)):
+            one = _one(err, smap, tag)
+            if one.format() not in seen:  # the same problem reached through two members of a union
+                seen.add(one.format())
+                errors.append(one)
         errors.sort(key=lambda x: ((x.location.line or 0), (x.location.column or 0)) if x.location else (0, 0))
         raise (errors[0] if len(errors) == 1 else SpecErrors(errors)) from None
