@@ -17,6 +17,7 @@ import signal
 import sys
 import tempfile
 import traceback
+import warnings
 
 import typer
 
@@ -52,7 +53,10 @@ def guarded(command):
     @functools.wraps(command)
     def run_command(*args, **kwargs):
         try:
-            return command(*args, **kwargs)
+            with warnings.catch_warnings():
+                if not sys.warnoptions:  # numpy's and scipy's warnings are not the user's to read (python -W shows them)
+                    warnings.simplefilter("ignore")
+                return command(*args, **kwargs)
         except HiloError as e:
             report(e)
             raise typer.Exit(e.exit_code) from None
