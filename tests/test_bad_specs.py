@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 from hilo_cli.cli.app import app
 
 HERE = Path(__file__).parent / "bad_specs"
+PROBLEMS = HERE.parent.parent / "problems"
 
 # file, line:column the message must name, and a piece of the message
 CASES = [
@@ -170,3 +171,19 @@ def test_run_refuses_a_bad_spec_and_keeps_earlier_results(tmp_path):
     assert r.exit_code == 2
     assert (out / "summary.json").read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]  # no temporary folder left behind
+
+
+def test_a_spec_that_links_outside_its_folder_is_not_read(tmp_path):
+    """A submission unpacked with a link spec.yaml -> ~/grades.yaml had hilo read (and quote, in its errors) a
+    file of the grader's; a link inside the folder is still followed."""
+    (tmp_path / "grader").mkdir()
+    secret = tmp_path / "grader" / "grades.yaml"
+    secret.write_text("alice: 1.0\nbob: 5.0\n")
+    student = tmp_path / "student"
+    student.mkdir()
+    (student / "spec.yaml").symlink_to(secret)
+    r = CliRunner().invoke(app, ["validate", str(student / "spec.yaml")])
+    assert r.exit_code == 2 and "a link to a file outside its folder" in r.output and "alice" not in r.output
+    (student / "real.yaml").write_text((PROBLEMS / "double_integrator_discrete.yaml").read_text())
+    (student / "alias.yaml").symlink_to(student / "real.yaml")
+    assert CliRunner().invoke(app, ["validate", str(student / "alias.yaml")]).exit_code == 0

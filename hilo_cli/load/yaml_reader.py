@@ -221,6 +221,9 @@ def load_bytes(path: str | Path) -> tuple[Any, SourceMap, bytes]:
             raise SpecError("no such file", Location(shown), hint="check the path of the spec")
         if not p.is_file():
             raise SpecError("not a file", Location(shown))
+        if p.is_symlink() and not p.resolve().is_relative_to(p.parent.resolve()):
+            raise SpecError("the spec is a link to a file outside its folder; hilo reads a spec only where it lies",
+                            Location(shown), hint="copy the file here instead of linking to it")
         size = p.stat().st_size
         if size > MAX_FILE_BYTES:
             raise SpecError(f"the file is {size} bytes; a spec may be at most {MAX_FILE_BYTES}", Location(shown))
