@@ -20,12 +20,14 @@ TIME = "t"
 @dataclass(frozen=True)
 class Function:
     """A callable name: ``min_args`` to ``max_args`` arguments (None: any number from ``min_args``), and
-    ``build``, which makes the CasADi expression from the argument expressions."""
+    ``build``, which makes the CasADi expression from the argument expressions. A function with several
+    ``outputs`` (their names) returns a column, and each use picks one: ``name(...)[i]``."""
 
     name: str
     min_args: int
     max_args: int | None
     build: Callable[..., Any]
+    outputs: tuple[str, ...] = ()
 
     def accepts(self, n: int) -> bool:
         return n >= self.min_args and (self.max_args is None or n <= self.max_args)

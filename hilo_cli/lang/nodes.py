@@ -28,6 +28,14 @@ class Call(Node):
 
 
 @dataclass
+class Index(Node):
+    """One output of a call of a function with several: ``drag(v, delta)[1]``."""
+
+    call: Call
+    index: int
+
+
+@dataclass
 class Unary(Node):
     op: str
     operand: Node
@@ -65,6 +73,8 @@ def names_in(node: Node, out: list | None = None) -> list:
     elif isinstance(node, Call):
         for a in node.args:
             names_in(a, out)
+    elif isinstance(node, Index):
+        names_in(node.call, out)
     elif isinstance(node, Unary):
         names_in(node.operand, out)
     elif isinstance(node, Binary):

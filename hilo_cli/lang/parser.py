@@ -12,7 +12,7 @@ Grammar (lowest precedence first)::
     product    := unary (('*' | '/') unary)*
     unary      := ('-' | '+') unary | power
     power      := postfix (('^' | '**') unary)?          (right-associative; -x^2 is -(x^2))
-    postfix    := atom ('(' args ')')*
+    postfix    := atom ('(' args ')')* ['[' INTEGER ']']     (an index picks one output of a call)
     atom       := NUMBER | NAME | '(' expr ')'
 """
 
@@ -21,7 +21,7 @@ from __future__ import annotations
 import re
 
 from hilo_cli.errors import ParseError
-from hilo_cli.lang.nodes import Binary, Call, Compare, Name, Node, Num, Statement, Unary
+from hilo_cli.lang.nodes import Binary, Call, Compare, Index, Name, Node, Num, Statement, Unary
 from hilo_cli.lang.tokenizer import Token, tokenize
 
 MAX_LENGTH = 1_000_000  # characters of one equation, expression or block of equations
@@ -159,7 +159,23 @@ class _Parser:
                             raise ParseError(f"expected ',' or ')' in the call of '{node.name}', found "
                                              f"{self.describe(self.tok)}", self.tok.offset)
             node = self._node(Call(node.offset, node.name, args), *args)
+        if self.tok.kind == "OP" and self.tok.text == "[":
+            node = self._index(node)
         return node
+
+    def _index(self, node: Node) -> Node:
+        bracket = self.next()
+        if not isinstance(node, Call):
+            raise ParseError("only the call of a function with several outputs can be indexed", bracket.offset,
+                             hint="write name(arguments)[i]")
+        t = self.tok
+        if t.kind != "NUM" or not t.value.is_integer() or not t.text.isdigit():
+            raise ParseError(f"an index is a whole number from 0, found {self.describe(t)}", t.offset)
+        self.next()
+        if not self.accept("]"):
+            raise ParseError(f"expected ']' to close the '[' at column {bracket.offset + 1}, found "
+                             f"{self.describe(self.tok)}", self.tok.offset)
+        return self._node(Index(bracket.offset, node, int(t.value)), node)
 
     def atom(self) -> Node:
         t = self.tok

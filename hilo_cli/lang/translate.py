@@ -9,7 +9,7 @@ import casadi as ca
 
 from hilo_cli.errors import ParseError, suggest
 from hilo_cli.lang.functions import BUILTINS, CONSTANTS, FunctionTable
-from hilo_cli.lang.nodes import Binary, Call, Compare, Name, Node, Num, Unary
+from hilo_cli.lang.nodes import Binary, Call, Compare, Index, Name, Node, Num, Unary
 
 
 def check_names(node: Node, known: Mapping | set, what: str = "name", functions: FunctionTable = BUILTINS) -> None:
@@ -26,19 +26,15 @@ def _walk_check(node: Node, known, what: str, functions: FunctionTable) -> None:
             hint = suggest(node.name, list(known) + list(CONSTANTS))
             raise ParseError(f"unknown {what} '{node.name}'", node.offset,
                              hint=hint or "declare it under states, inputs, parameters or as an equation")
+    elif isinstance(node, Index):
+        if node.call.func in known and node.call.func not in functions:
+            raise ParseError(f"'{node.call.func}' is a variable; it has no outputs to index", node.offset)
+        _check_call(node.call, known, what, functions, node.index, node.offset)
     elif isinstance(node, Call):
         if node.func in known and node.func not in functions:
             _check_time_call(node)
             return
-        if node.func not in functions:
-            hint = suggest(node.func, list(functions))
-            raise ParseError(f"unknown function '{node.func}'", node.offset,
-                             hint=hint or "see the equation language in docs/spec-reference.md")
-        fn = functions[node.func]
-        if not fn.accepts(len(node.args)):
-            raise ParseError(f"'{node.func}' takes {fn.arity_text()}, got {len(node.args)}", node.offset)
-        for a in node.args:
-            _walk_check(a, known, what, functions)
+        _check_call(node, known, what, functions)
     elif isinstance(node, Unary):
         _walk_check(node.operand, known, what, functions)
     elif isinstance(node, Binary):
@@ -47,6 +43,27 @@ def _walk_check(node: Node, known, what: str, functions: FunctionTable) -> None:
     elif isinstance(node, Compare):
         for a in node.operands:
             _walk_check(a, known, what, functions)
+
+
+def _check_call(node: Call, known, what: str, functions: FunctionTable, index: int | None = None,
+                index_offset: int = 0) -> None:
+    if node.func not in functions:
+        hint = suggest(node.func, list(functions))
+        raise ParseError(f"unknown function '{node.func}'", node.offset,
+                         hint=hint or "see the equation language in docs/spec-reference.md")
+    fn = functions[node.func]
+    if not fn.accepts(len(node.args)):
+        raise ParseError(f"'{node.func}' takes {fn.arity_text()}, got {len(node.args)}", node.offset)
+    n = len(fn.outputs)
+    if index is None and n > 1:
+        raise ParseError(f"'{node.func}' has {n} outputs ({', '.join(fn.outputs)}); pick one with "
+                         f"{node.func}(...)[i], i from 0 to {n - 1}", node.offset)
+    if index is not None and index >= max(n, 1):
+        raise ParseError(f"'{node.func}' has {max(n, 1)} output{'s' if n > 1 else ''}"
+                         + (f" ({', '.join(fn.outputs)})" if n > 1 else "") + f"; there is no output {index}",
+                         index_offset, hint=f"an index from 0 to {max(n, 1) - 1}")
+    for a in node.args:
+        _walk_check(a, known, what, functions)
 
 
 def _check_time_call(node: Call) -> None:
@@ -66,6 +83,8 @@ def to_casadi(node: Node, env: Mapping, functions: FunctionTable = BUILTINS):
         if node.name in env:
             return env[node.name]
         return ca.SX(CONSTANTS[node.name])
+    if isinstance(node, Index):
+        return to_casadi(node.call, env, functions)[node.index]
     if isinstance(node, Call):
         if node.func in env and node.func not in functions:
             return env[node.func]
