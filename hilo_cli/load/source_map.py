@@ -63,3 +63,19 @@ class SourceMap:
             quote = 1 if info.style in ("'", '"') else 0
             return Location(self.file, info.line, info.column + quote + offset)
         return Location(self.file, info.line, info.column)
+
+
+class RebasedMap(SourceMap):
+    """The positions of a section that builders address by another root: the builders of a model address
+    ('model', ...), and an inline plant under simulation.plant is located through this view."""
+
+    def __init__(self, inner: SourceMap, root: str, prefix: PathT):
+        self.__dict__.update(inner.__dict__)
+        self._inner, self._root, self._prefix = inner, root, tuple(prefix)
+
+    def locate(self, path: PathT, offset: int | None = None, value: str | None = None,
+               key: bool = False) -> Location:
+        path = tuple(path)
+        if path[:1] == (self._root,):
+            path = self._prefix + path[1:]
+        return self._inner.locate(path, offset, value, key)

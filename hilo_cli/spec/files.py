@@ -1,5 +1,5 @@
 """Every data file a validated spec names, found through the fields marked with DataField: matrices given as
-{file: ...} and reference tables {table: ...}. The loader reads them all once (load/data_files.py)."""
+{file: ...}, reference tables {table: ...} and the training data of learned components ({file: ...}). The loader reads them all once (load/data_files.py)."""
 
 from __future__ import annotations
 
@@ -29,6 +29,8 @@ def _data_kind(annotation: Any, metadata: list) -> str | None:
 def _refs_in_value(kind: str, value: Any, path: tuple) -> list[DataRef]:
     if kind == "matrix" and isinstance(value, dict):
         return [DataRef(path, "file", value["file"], "matrix", value.get("array"))]
+    if kind == "dataset" and isinstance(value, BaseModel):  # training data of a learned component
+        return [DataRef(path, "file", value.file, "table")]
     if kind == "table":
         items = [(path + (i,), v) for i, v in enumerate(value)] if isinstance(value, list) else [(path, value)]
         return [DataRef(p, "table", v["table"], "table") for p, v in items if isinstance(v, dict)]

@@ -2,14 +2,29 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field
+from pydantic import Discriminator, Field, Tag
 
 from hilo_cli.spec.base import Strict
 from hilo_cli.spec.codegen import Codegen
+from hilo_cli.spec.base import Name
 from hilo_cli.spec.control import Controller
+from hilo_cli.spec.learning import Learned
 from hilo_cli.spec.model import Model
+
+
+class PlantFile(Strict):
+    """The plant's model from another spec file in the same folder (its model section)."""
+
+    file: str = Field(description="A spec file beside this one; its model: section is the plant.")
+
+
+def _plant_tag(v: Any) -> str:
+    return "file" if isinstance(v, dict) and "file" in v else "model"
+
+
+Plant = Annotated[Union[Annotated[Model, Tag("model")], Annotated[PlantFile, Tag("file")]], Discriminator(_plant_tag)]
 
 
 class Simulation(Strict):
@@ -25,6 +40,10 @@ class Simulation(Strict):
     reltol: float = Field(1e-10, gt=0, description="Relative tolerance of cvodes/idas. Default: 1e-10.")
     parameters: dict[str, float] = Field(default_factory=dict, description="Parameter values of the plant "
                                          "where they differ from the model's (plant-model mismatch). Default: none.")
+    plant: Plant | None = Field(None, description="The simulated truth, where it differs from the controller's "
+                                "model: a model section, or {file: other.yaml} (a spec in the same folder). It has "
+                                "the model's states, inputs and algebraic variables, by name and in order, and may "
+                                "not use learned components. Default: the spec's model.")
     on_solver_failure: Literal["stop", "continue"] = Field(
         "stop", description="stop: end the run at the first failed solve (results are kept and marked failed); "
                             "continue: apply the solver's last iterate and go on. Default: stop.")
@@ -41,6 +60,10 @@ class Spec(Strict):
     controller: Controller | None = Field(None, description="The controller, chosen by its type: nmpc, lmpc, "
                                                             "lqr or pid. Default: none (open-loop simulation "
                                                             "with zero inputs).")
+    learned: dict[Name, Learned] = Field(default_factory=dict, description="Learned components by name, each "
+                                         "called by that name in equations, outputs, costs, constraints and "
+                                         "references: type ann (a neural network) or gp (a Gaussian process). "
+                                         "Default: none.")
     simulation: Simulation = Field(default_factory=Simulation, description="Closed-loop settings.")
     codegen: Codegen = Field(default_factory=Codegen, description="The embedded C solver of an lmpc "
                              "controller (hilo codegen, hilo hil, and the lmpc solver 'generated').")

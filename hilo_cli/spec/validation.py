@@ -13,6 +13,7 @@ from hilo_cli import FORMAT_VERSION
 from hilo_cli.errors import Location, SpecError, SpecErrors, dotted, suggest
 from hilo_cli.load.source_map import SourceMap
 from hilo_cli.spec.control import CONTROLLER_TYPES
+from hilo_cli.spec.learning import LEARNED_TYPES
 from hilo_cli.spec.root import Spec
 
 _TYPE_WORDS = {
@@ -67,12 +68,15 @@ def _fields_at(model: type[BaseModel], loc: tuple, tag: str | None = None) -> li
 
 
 def _pick(tp: Any, tag: str | None) -> Any:
-    members = [a for a in typing.get_args(tp) if isinstance(a, type) and issubclass(a, BaseModel)]
+    members = [_unwrap(a) for a in typing.get_args(_unwrap(tp))]
+    members = [a for a in members if isinstance(a, type) and issubclass(a, BaseModel)]
     if len(members) > 1:
         for m in members:
             lit = m.model_fields.get("type")
             if lit is not None and tag in typing.get_args(lit.annotation):
                 return m
+        if all("type" not in m.model_fields for m in members):
+            return members[0]  # a union told apart by its keys (simulation.plant): the first is the usual one
     return tp
 
 
@@ -96,21 +100,41 @@ def _got(value: Any, width: int = 60) -> str:
     return text if len(text) <= width else f"{text[:width]}... ({len(text)} characters)"
 
 
+def _user_loc(loc: tuple) -> tuple:
+    """The location as the user wrote it: pydantic puts the member of a tagged union into it (controller.nmpc,
+    learned.drag.ann, simulation.plant.model), a key that is in no file."""
+    for prefix, n, tags in ((("controller",), 1, CONTROLLER_TYPES), (("learned",), 2, LEARNED_TYPES),
+                            (("simulation", "plant"), 2, ("model", "file"))):
+        if loc[:len(prefix)] == prefix and len(loc) > n and loc[n] in tags:
+            return loc[:n] + loc[n + 1:]
+    return loc
+
+
+def _tag_at(data: Any, loc: tuple) -> str | None:
+    """The type of the tagged union the location is in (what _fields_at needs to pick its member)."""
+    try:
+        part = data["controller"] if loc[:1] == ("controller",) else \
+            data["learned"][loc[1]] if loc[:1] == ("learned",) and len(loc) > 1 else None
+    except (KeyError, TypeError, IndexError):
+        return None
+    return part.get("type") if isinstance(part, dict) else None
+
+
 def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
-    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-    if len(loc) > 1 and loc[0] == "controller" and loc[1] in CONTROLLER_TYPES:
-        loc = loc[:1] + loc[2:]  # pydantic names the union member; the user wrote no such key
+    loc = _user_loc(tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-"))))
     typ = err["type"]
     got = err.get("input")
     if typ in ("union_tag_invalid", "union_tag_not_found"):
-        kinds = ", ".join(CONTROLLER_TYPES)
+        what, types = ("learned component", LEARNED_TYPES) if loc[:1] == ("learned",) else \
+            ("controller", CONTROLLER_TYPES)
+        kinds = ", ".join(types)
         if typ == "union_tag_not_found":
-            return SpecError(f"missing the controller type; one of {kinds}", smap.locate(loc), dotted(loc),
-                             hint="add 'type: nmpc' (or lmpc, lqr, pid)")
+            return SpecError(f"missing the {what} type; one of {kinds}", smap.locate(loc), dotted(loc),
+                             hint=f"add 'type: {types[0]}' (or {', '.join(types[1:])})")
         bad = err.get("ctx", {}).get("tag")
-        return SpecError(f"unknown controller type '{bad}'; expected one of {kinds}",
+        return SpecError(f"unknown {what} type '{bad}'; expected one of {kinds}",
                          smap.locate(loc + ("type",)), dotted(loc + ("type",)),
-                         hint=suggest(str(bad), CONTROLLER_TYPES))
+                         hint=suggest(str(bad), types))
     if typ == "extra_forbidden":
         key = loc[-1]
         allowed = _fields_at(Spec, loc[:-1], tag)
@@ -162,11 +186,9 @@ def parse_spec(data: Any, smap: SourceMap) -> Spec:
     try:
         return Spec.model_validate(data)
     except ValidationError as e:
-        ctrl = data.get("controller")
-        tag = ctrl.get("type") if isinstance(ctrl, dict) else None
         errors, seen = [], set()
         for err in _merge_unions(e.errors(include_url=False)):
-            one = _one(err, smap, tag)
+            one = _one(err, smap, _tag_at(data, _user_loc(tuple(err["loc"]))))
             if one.format() not in seen:  # the same problem reached through two members of a union
                 seen.add(one.format())
                 errors.append(one)
