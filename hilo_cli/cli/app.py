@@ -21,7 +21,7 @@ import warnings
 
 import typer
 
-from hilo_cli.cli import codegen, hil, linearize, run, schema, validate
+from hilo_cli.cli import codegen, hil, linearize, run, schema, train, validate
 from hilo_cli.cli.common import report
 from hilo_cli.errors import (
     EXIT_INTERNAL_ERROR,
@@ -54,7 +54,8 @@ def guarded(command):
     def run_command(*args, **kwargs):
         try:
             with warnings.catch_warnings():
-                if not sys.warnoptions:  # numpy's and scipy's warnings are not the user's to read (python -W shows them)
+                # numpy's and scipy's warnings are not the user's to read (python -W shows them)
+                if not sys.warnoptions:
                     warnings.simplefilter("ignore")
                 return command(*args, **kwargs)
         except HiloError as e:
@@ -81,7 +82,7 @@ def guarded(command):
     return run_command
 
 
-for module in (validate, run, linearize, codegen, hil):
+for module in (validate, train, run, linearize, codegen, hil):
     app.command(module.NAME)(guarded(module.command))
 app.command("schema")(guarded(schema.schema_command))
 app.command("docs")(guarded(schema.docs_command))

@@ -34,3 +34,56 @@ def lmpc_problem(spec: Path, sets: list[str], command: str, allow_large: bool = 
     check_sizes(problem, allow_large, codegen_sizes(problem))
     check_problem(problem)
     return problem
+
+
+def with_learned(problem, out_dir: Path, quiet: bool, retrain: bool = False):
+    """The problem with its learned components trained, or reused from ``out_dir`` (a results folder hilo
+    wrote before), with a progress bar on a terminal and one line per component otherwise."""
+    import sys
+
+    from hilo_cli.loop.learned import prepare
+    from hilo_cli.loop.problem import with_trained
+    from hilo_cli.output.folder import MARKER
+
+    previous = out_dir if (out_dir / MARKER).is_file() else None
+    if sys.stderr.isatty() and not quiet:
+        trained = _with_bar(problem, previous, retrain)
+    else:
+        def event(name, what, info):
+            if quiet:
+                return
+            if what == "reuse":
+                typer.echo(f"{name}: reused (its data and settings are unchanged)", err=True)
+            elif what == "train":
+                typer.echo(f"{name}: training ({info['why']})", err=True)
+        trained = prepare(problem, previous, event, retrain)
+    if not quiet:
+        for name, t in trained.items():
+            if not t.reused:
+                rmse = ", ".join(f"{k} {v:.3g}" for k, v in t.card.get("rmse", {}).items())
+                typer.echo(f"{name}: trained in {t.card.get('seconds', 0):.1f} s; rmse on {t.card.get('rmse_on')} "
+                           f"data: {rmse}", err=True)
+    return with_trained(problem, trained)
+
+
+def _with_bar(problem, previous, retrain: bool):
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from hilo_cli.loop.learned import prepare
+
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[loss]}"), TimeElapsedColumn(), transient=True,
+                  console=Console(stderr=True)) as bar:
+        tasks = {}
+
+        def event(name, what, info):
+            if what == "train":
+                tasks[name] = bar.add_task(f"train {name}", total=info.get("epochs") or 1, loss="")
+            elif what == "epoch":
+                val = info["validation"]
+                loss = f"train {info['train']:.3g}" + (f"  validation {val:.3g}" if val is not None else "")
+                bar.update(tasks[name], completed=info["epoch"] + 1, loss=loss)
+            elif what == "done" and name in tasks:
+                bar.update(tasks[name], completed=bar.tasks[tasks[name]].total)
+        return prepare(problem, previous, event, retrain)

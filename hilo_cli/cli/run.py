@@ -8,7 +8,7 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import LargeOption, SetOption
+from hilo_cli.cli.common import LargeOption, SetOption, with_learned
 from hilo_cli.errors import EXIT_RUN_FAILED
 
 NAME = "run"
@@ -19,6 +19,8 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
             set_: Optional[List[str]] = SetOption,
             allow_large: bool = LargeOption,
             quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar and no summary line."),
+            retrain: bool = typer.Option(False, "--retrain", help="Train the learned components even when their "
+                                                                  "artefacts are up to date."),
             plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png."),
             checkpoint: float = typer.Option(30.0, "--checkpoint", min=0, metavar="SECONDS",
                                              help="Write the results so far every SECONDS of the loop (status "
@@ -26,9 +28,9 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     """Run the closed loop of a spec.
 
     Writes trajectory.csv, summary.json and plots/*.png to results/<name>/ (or --out): a new folder, or one
-    that hilo wrote before (it holds .hilo-results), never another. Ctrl-C or SIGTERM finishes the step under
-    way and writes what was done (exit 130 or 143)."""
-    from hilo_cli.loop.closed_loop import run_closed_loop
+    that hilo wrote before (it holds .hilo-results), never another. Learned components are trained first,
+    or reused from learning/ in that folder when their data and settings are unchanged. Ctrl-C or SIGTERM
+    finishes the step under way and writes what was done (exit 130 or 143)."""
     from hilo_cli.loop.problem import load_problem
     from hilo_cli.output.folder import check_target
     from hilo_cli.output.results import write_results
@@ -36,25 +38,24 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     problem = load_problem(spec, set_ or [], allow_large)
     out_dir = out if out is not None else Path("results") / problem.spec.name
     check_target(out_dir)  # before the run: a folder hilo may not replace is refused at once
+    if problem.spec.learned:
+        problem = with_learned(problem, out_dir, quiet, retrain)
+
+    def learned(plots_too: bool):
+        if not problem.trained:
+            return None
+        from hilo_cli.output.learning import write_learning
+
+        def more(folder, summ):
+            summ["learned"] = write_learning(folder, problem, problem.trained, plots_too)
+        return more
 
     def save(partial):
-        write_results(problem, partial, out_dir, plots=False)
+        write_results(problem, partial, out_dir, plots=False, more=learned(False))
 
     kw = {"checkpoint": save, "checkpoint_every": checkpoint} if checkpoint > 0 else {}
-    steps = problem.spec.simulation.steps
-    show = not quiet and sys.stderr.isatty()
-    if show:
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        # on stderr, where the check above looked: stdout stays for what a command prints as its result
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeRemainingColumn(), transient=True, console=Console(stderr=True)) as bar:
-            task = bar.add_task(problem.spec.name, total=steps)
-            res = run_closed_loop(problem, on_step=lambda k, info: bar.advance(task), **kw)
-    else:
-        res = run_closed_loop(problem, **kw)
-    summ = write_results(problem, res, out_dir, plots=plots)
+    res = _loop(problem, quiet, kw)
+    summ = write_results(problem, res, out_dir, plots=plots, more=learned(plots))
     if "plot_error" in summ:
         typer.echo(f"warning: the plots failed ({summ['plot_error']}); the data files are written", err=True)
     if res.status == "interrupted":
@@ -65,7 +66,27 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
                    err=True)
         raise typer.Exit(EXIT_RUN_FAILED)
     if not quiet:
-        med = summ["solve_time_s"]["median"]
-        timing = f", median solve {med * 1e3:.2f} ms" if med is not None else ""
-        typer.echo(f"{problem.spec.name}: {res.steps} steps, closed-loop cost {summ['closed_loop_cost']:.6g}, "
-                   f"max violation {summ['max_constraint_violation']:.3g}{timing} -> {out_dir}")
+        _report(problem, res, summ, out_dir)
+
+
+def _loop(problem, quiet: bool, kw: dict):
+    """The closed loop, with a progress bar on a terminal's stderr (stdout stays for what a command prints as
+    its result)."""
+    from hilo_cli.loop.closed_loop import run_closed_loop
+
+    if quiet or not sys.stderr.isatty():
+        return run_closed_loop(problem, **kw)
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), transient=True, console=Console(stderr=True)) as bar:
+        task = bar.add_task(problem.spec.name, total=problem.spec.simulation.steps)
+        return run_closed_loop(problem, on_step=lambda k, info: bar.advance(task), **kw)
+
+
+def _report(problem, res, summ: dict, out_dir: Path) -> None:
+    med = summ["solve_time_s"]["median"]
+    timing = f", median solve {med * 1e3:.2f} ms" if med is not None else ""
+    typer.echo(f"{problem.spec.name}: {res.steps} steps, closed-loop cost {summ['closed_loop_cost']:.6g}, "
+               f"max violation {summ['max_constraint_violation']:.3g}{timing} -> {out_dir}")

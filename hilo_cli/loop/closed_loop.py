@@ -33,6 +33,7 @@ class LoopResult:
     message: str = ""
     setup_time: float = 0.0
     stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM)
+    model_error: np.ndarray | None = None  # steps x nx: plant's x_{k+1} minus the model's prediction from x_k, u_k
 
     @property
     def steps(self) -> int:
@@ -60,6 +61,28 @@ def _reference_fn(problem: Problem):
     if not names:
         return [], None
     return names, ca.Function("refs", [m.t, theta, m.p], [ca.vertcat(*exprs)])
+
+
+class _ModelError:
+    """Where the plant is not the controller's model: each step, the model's own prediction of the next
+    state from the plant's state and the applied input, against what the plant did."""
+
+    def __init__(self, problem: Problem):
+        sim, m = problem.spec.simulation, problem.model
+        self.plant = Plant(m, "auto", sim.abstol, sim.reltol) if problem.plant_differs else None
+        self.errors: list[np.ndarray] = []
+
+    def add(self, x: np.ndarray, z: np.ndarray, u: np.ndarray, t: float, dt: float, x_next: np.ndarray) -> None:
+        if self.plant is None:
+            return
+        self.plant.z = z.copy() if len(z) == self.plant.model.nz else self.plant.z
+        try:
+            self.errors.append(x_next - self.plant.step(x, u, t, dt))
+        except RuntimeError:  # the model cannot follow the plant there: no prediction
+            self.errors.append(np.full(len(x), np.nan))
+
+    def result(self, n: int, nx: int) -> np.ndarray | None:
+        return None if self.plant is None else np.array(self.errors[:n]).reshape(n, nx)
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)  # Ctrl-C, and what CI timeouts and `kill` send
@@ -142,7 +165,10 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     spec, m = problem.spec, problem.model
     sim = spec.simulation
     t_setup = time.perf_counter()
-    plant = Plant(m, sim.integrator, sim.abstol, sim.reltol, problem.plant_p)
+    truth = problem.plant_model if problem.plant_model is not None else m
+    plant = Plant(truth, sim.integrator, sim.abstol, sim.reltol, problem.plant_p,
+                  outputs_of=m if truth is not m else None)
+    meter = _ModelError(problem)
     if controller is None:
         controller = build_controller(problem)
     setup = time.perf_counter() - t_setup
@@ -175,12 +201,14 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
             if ref_fn is not None:
                 theta = [info.extra[n] for n in problem.controller_model.states[m.nx:]] if info else []
                 ref = np.array(ref_fn(t, theta, m.p_values)).ravel()
+            x_before, z_before = x, plant.z.copy()
             try:
                 x = plant.step(x, u, t, dt)
             except RuntimeError as e:  # CasADi's integrators raise when they fail (a blow-up, a singular DAE)
                 status = "simulation_failure"
                 message = f"the plant's simulation failed in step {k}: {solver_message(e)}"
                 break
+            meter.add(x_before, z_before, u, t, dt, x)
             trace.add(k, info, u, y, ref, x, plant.z.copy() if m.nz else np.zeros(0), dt)
             t = t + dt if info is not None and info.dt is not None else (k + 1) * m.dt
             if not np.all(np.isfinite(x)):
@@ -202,4 +230,4 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     y_last = plant.output(np.array(trace.X[n]), trace.U[-1] if n else u_idle, t)
     stopped_by = stop.signal or (signal.SIGINT if status == "interrupted" else None)
     return trace.result(m, y_last, ref_names, steps_requested=sim.steps, status=status, message=message,
-                        setup_time=setup, stop_signal=stopped_by)
+                        setup_time=setup, stop_signal=stopped_by, model_error=meter.result(n, m.nx))

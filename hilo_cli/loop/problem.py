@@ -6,7 +6,7 @@ or the plant failing) is a failed run."""
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,15 @@ class Problem:
     files: DataFiles | None = None  # every data file the spec names, read
     plant_p: np.ndarray | None = None  # the plant's parameter values (simulation.parameters applied)
     functions: FunctionTable = BUILTINS  # what equation strings may call
+    plant_model: DynamicModel | None = None  # the simulated truth: simulation.plant, else the model
+    model_uses_learned: set = field(default_factory=set)  # learned components the model's equations call
+    datasets: dict = field(default_factory=dict)  # component -> its data read from a file
+    trained: dict = field(default_factory=dict)  # component -> Trained, once trained or reused
+
+    @property
+    def plant_differs(self) -> bool:
+        """Whether the plant is not the controller's model (simulation.plant, or other parameter values)."""
+        return self.plant_model is not self.model or bool(self.spec.simulation.parameters)
 
 
 def load_problem(path: str | Path, overrides: list[str] | None = None, allow_large: bool = False) -> Problem:
@@ -56,16 +65,41 @@ def load_problem(path: str | Path, overrides: list[str] | None = None, allow_lar
     return problem
 
 
-def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str,
-                  functions: FunctionTable = BUILTINS) -> Problem:
-    """The builders on a validated spec whose data files lie beside ``path``; equation strings may call the
-    names of ``functions`` (the learned components of a spec will extend the built-in table)."""
+def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str, functions: FunctionTable | None = None,
+                  trained: dict | None = None) -> Problem:
+    """The builders on a validated spec whose data files lie beside ``path``. Equation strings may call the
+    names of ``functions`` (the built-in table unless given) and the spec's learned components: the
+    ``trained`` ones, stand-ins (of the same arity and outputs) for the others."""
     files = DataFiles.read(data_refs(spec), path.parent, smap)
+    used: set = set()
+    functions = functions or BUILTINS
+    if spec.learned:
+        from hilo_cli.learning.components import check_names, table_entries
+
+        check_names(spec.learned, smap)
+        functions = functions.extended(table_entries(spec.learned, trained, used))
     model = build_model(spec.model, smap, files, functions)
-    plant_p = check_simulation(model, spec.simulation, smap)
+    model_uses = set(used)
+    plant = model
+    if spec.simulation.plant is not None:
+        from hilo_cli.loop.learned import plant_model
+
+        plant = plant_model(spec, smap, path.parent, files, model)
+    plant_p = check_simulation(plant, spec.simulation, smap)
     cmodel, objective = (model, None) if spec.controller is None else \
         kind_of(spec.controller).prepare(spec, smap, model, files, functions)
-    return Problem(path, spec, smap, model, objective, sha256, cmodel, files, plant_p, functions)
+    problem = Problem(path, spec, smap, model, objective, sha256, cmodel, files, plant_p, functions, plant,
+                      model_uses, trained=dict(trained or {}))
+    if spec.learned:
+        from hilo_cli.loop.learned import check_learned
+
+        problem.datasets = check_learned(problem)
+    return problem
+
+
+def with_trained(problem: Problem, trained: dict) -> Problem:
+    """The problem rebuilt with its learned components trained (their stand-ins replaced)."""
+    return build_problem(problem.spec, problem.smap, problem.path, problem.sha256, trained=trained)
 
 
 def check_problem(problem: Problem) -> None:

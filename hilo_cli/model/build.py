@@ -167,6 +167,9 @@ def build_model(spec: ModelSpec, smap: SourceMap, files: DataFiles,
     else:
         f, g = _nonlinear(spec, smap, kinds, states, algebraic, env, defs, functions)
         h = _outputs(spec, smap, env, defs, functions)
+        # one copy of each repeated subexpression: a learned component called twice with the same arguments
+        # (drag(v, delta)[0] and drag(v, delta)[1]) is evaluated, and differentiated, once
+        f, g, h = (ca.cse(e) for e in (f, g, h))
     meta = {}
     for section in ("states", "inputs", "algebraic", "outputs"):
         for n, v in getattr(spec, section).items():

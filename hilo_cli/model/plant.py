@@ -46,12 +46,17 @@ class Plant:
     """Steps a model over one sampling interval with constant inputs: x(t0 + dt) from x(t0)."""
 
     def __init__(self, model: DynamicModel, integrator: str = "auto", abstol: float = 1e-10,
-                 reltol: float = 1e-10, p_values: np.ndarray | None = None, disc=None):
+                 reltol: float = 1e-10, p_values: np.ndarray | None = None, disc=None,
+                 outputs_of: DynamicModel | None = None):
+        """``outputs_of``: the model whose output equations give the measurements (the controller's, when the
+        plant is a truth of its own without them)."""
         self.model = model
         self.p = model.p_values if p_values is None else np.asarray(p_values, dtype=float)
         self.integrator = integrator = plant_integrator(model, integrator)
         self.z = model.z0.copy()
-        self.h = ca.Function("h", [model.t, model.x, model.z, model.u, model.p], [model.h])
+        om = outputs_of if outputs_of is not None else model
+        self.h = ca.Function("h", [om.t, om.x, om.z, om.u, om.p], [om.h])
+        self._h_p = om.p_values if outputs_of is not None else None
         if integrator == "discretization":
             self._F = step_function(model, disc)
         else:
@@ -93,7 +98,8 @@ class Plant:
         return np.array(xf).ravel()
 
     def output(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
-        return np.array(self.h(t, x, self.z, u, self.p)).ravel()
+        p = self.p if self._h_p is None else self._h_p
+        return np.array(self.h(t, x, self.z, u, p)).ravel()
 
 
 def simulate(model: DynamicModel, u_seq: np.ndarray, x0: np.ndarray | None = None, t0: float = 0.0,

@@ -56,6 +56,21 @@ def trajectory_csv(problem: Problem, res: LoopResult) -> str:
     return buf.getvalue()
 
 
+def _mismatch(problem: Problem, res: LoopResult) -> dict | None:
+    """How far the controller's model is from the plant: the error of its one-step predictions along the run."""
+    E = res.model_error
+    if E is None:
+        return None
+    sim = problem.spec.simulation
+    ok = E[np.all(np.isfinite(E), axis=1)]
+    names = problem.model.states
+    return {"plant": "simulation.plant" if sim.plant is not None else "simulation.parameters",
+            "one_step_error_rms": {n: _num(np.sqrt(np.mean(ok[:, i] ** 2))) if len(ok) else None
+                                   for i, n in enumerate(names)},
+            "one_step_error_max": {n: _num(np.abs(ok[:, i]).max()) if len(ok) else None for i, n in enumerate(names)},
+            "steps_without_prediction": int(len(E) - len(ok))}
+
+
 def summary(problem: Problem, res: LoopResult) -> dict:
     times = np.array([i.solve_time for i in res.infos]) if res.infos else np.zeros(0)
     m = problem.model
@@ -81,6 +96,7 @@ def summary(problem: Problem, res: LoopResult) -> dict:
         "final_state": {n: _num(v) for n, v in zip(m.states, res.X[-1])},
         "controller": problem.spec.controller.type if problem.spec.controller else None,
         "max_slack": _num(np.max(res.extra["max_slack"], initial=0.0)) if "max_slack" in res.extra else None,
+        "model_mismatch": _mismatch(problem, res),
         "steps": [{"k": k, "t": _num(res.t[k]) if k < len(res.t) else None, "status": i.status, "success": i.success,
                    "iterations": i.iterations, "solve_time_s": i.solve_time, "cost": _num(i.cost),
                    **({"slack": _num(i.extra["max_slack"])} if "max_slack" in i.extra else {})}

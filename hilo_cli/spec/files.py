@@ -1,5 +1,6 @@
 """Every data file a validated spec names, found through the fields marked with DataField: matrices given as
-{file: ...}, reference tables {table: ...} and the training data of learned components ({file: ...}). The loader reads them all once (load/data_files.py)."""
+{file: ...}, reference tables {table: ...} and the training data of learned components ({file: ...}). The
+loader reads them all once (load/data_files.py)."""
 
 from __future__ import annotations
 

@@ -6,9 +6,8 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import Discriminator, Field, Tag
 
-from hilo_cli.spec.base import Strict
+from hilo_cli.spec.base import Name, Strict
 from hilo_cli.spec.codegen import Codegen
-from hilo_cli.spec.base import Name
 from hilo_cli.spec.control import Controller
 from hilo_cli.spec.learning import Learned
 from hilo_cli.spec.model import Model

@@ -1,0 +1,51 @@
+"""`hilo train SPEC`: train the spec's learned components and write their artefacts, without running."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from hilo_cli.cli.common import LargeOption, SetOption, with_learned
+from hilo_cli.errors import SpecError
+
+NAME = "train"
+
+
+def command(spec: Path = typer.Argument(..., help="The spec file."),
+            out: Optional[Path] = typer.Option(None, "--out", help="Results folder. Default: results/<name>/."),
+            set_: Optional[List[str]] = SetOption,
+            allow_large: bool = LargeOption,
+            retrain: bool = typer.Option(False, "--retrain", help="Train even what is up to date."),
+            quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress and no summary lines."),
+            plots: bool = typer.Option(True, "--plots/--no-plots", help="Write loss.png and parity.png.")) -> None:
+    """Train the learned components of a spec.
+
+    Writes learning/<name>/ (weights.npz, card.json, data.csv when generated, loss.png, parity.png) into
+    results/<name>/ (or --out). A component whose data and settings are those of the artefact already there
+    is reused, not trained again; `hilo run` into the same folder reuses them too."""
+    from hilo_cli.loop.problem import load_problem
+    from hilo_cli.output.folder import check_target, publish, staging
+    from hilo_cli.output.learning import write_learning
+
+    problem = load_problem(spec, set_ or [], allow_large)
+    if not problem.spec.learned:
+        raise SpecError("the spec has no learned components to train", problem.smap.locate(()),
+                        hint="add a learned: section")
+    out_dir = check_target(out if out is not None else Path("results") / problem.spec.name)
+    problem = with_learned(problem, out_dir, quiet, retrain)
+    tmp = staging(out_dir)
+    try:
+        learned = write_learning(tmp, problem, problem.trained, plots)
+        summary = {"spec": problem.spec.name, "spec_sha256": problem.sha256, "learned": learned}
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        publish(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if not quiet:
+        typer.echo(f"{problem.spec.name}: {len(learned)} component{'s' if len(learned) != 1 else ''} -> "
+                   f"{out_dir / 'learning'}")
