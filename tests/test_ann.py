@@ -94,3 +94,19 @@ def test_arrays_round_trip_and_a_wrong_shape_is_refused():
     bad["W1"] = bad["W1"] * np.nan
     with pytest.raises(ValueError, match="finite"):
         Network.from_arrays(bad, 3, 2, [16, 12])
+
+
+def test_restarts_keep_the_best_of_the_seeds_each_as_trained_alone():
+    """restarts: 2 is three trainings from seeds 3, 4, 5; the kept network is bit-equal to the one trained
+    alone from the seed with the lowest best validation loss, and the card's scores are theirs."""
+    X, Y = data()
+    Xv, Yv = data(80, seed=5)
+    net, h = train_network(config(restarts=2, epochs=15), X, Y, Xv, Yv)
+    alone = [train_network(config(seed=s, epochs=15), X, Y, Xv, Yv) for s in (3, 4, 5)]
+    scores = [min(a[1].validation) for a in alone]
+    assert h.scores == scores and h.restart == int(np.argmin(scores))
+    best = alone[h.restart][0]
+    assert all(np.array_equal(u, v) for u, v in zip(net.weights + net.biases, best.weights + best.biases))
+    seen = []
+    train_network(config(restarts=1, epochs=4), X, Y, Xv, Yv, lambda e, tr, va: seen.append(e))
+    assert seen == list(range(8))  # the epochs of both starts, in sequence

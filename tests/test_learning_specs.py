@@ -149,6 +149,7 @@ BAD = [  # (text to replace, its replacement) in SPEC, and what the one line say
     ("NAN", "learned.f.data.file: "),
     (("-f(x) + u", "-f(x, u) + u"), "model.equations: 'f' takes 1 argument, got 2"),
     (("layers: [8]", "layers: []"), "learned.f.layers: expected at least 1 item, got none"),
+    (("layers: [8]", "layers: [4000, 4000]"), "learned.f: the network has 16,016,001 weights and biases"),
     (('yo: {expr: "f(x)"}', 'yo: {expr: "f(x)[3]"}'), "'f' has 1 output; there is no output 3"),
     (("file: d.csv", "file: ../d.csv"), "points outside the spec's folder"),
     (("epochs: 40", "epochs: 40\n    activation: [tanh, relu]"), "2 activations for 1 hidden layers"),

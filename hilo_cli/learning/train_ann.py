@@ -27,6 +27,9 @@ class History:
     best_epoch: int = 0
     seconds: float = 0.0
     stopped_early: bool = False
+    best_score: float = float("inf")  # the kept epoch's validation loss (training loss without validation)
+    restart: int = 0  # which start was kept: 0 the first (seed), r the one from seed + r
+    scores: list[float] = field(default_factory=list)  # best_score of every start
 
 
 def scalers(A: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
@@ -99,29 +102,42 @@ def _optimizer(cfg, params):
 def train_network(cfg, X: np.ndarray, Y: np.ndarray, Xv: np.ndarray | None = None, Yv: np.ndarray | None = None,
                   on_epoch: Callable[[int, float, float | None], None] | None = None) -> tuple[Network, History]:
     """The network of ``cfg`` (a spec's ann section) trained on (X, Y), validated on (Xv, Yv) if given; the
-    weights kept are those of the epoch with the lowest validation loss (training loss without validation)."""
+    weights kept are those of the epoch with the lowest validation loss (training loss without validation).
+    With ``cfg.restarts`` = k the training runs k more times, from seeds seed + 1, ..., seed + k (other initial
+    weights and batch orders), and the start with the lowest such loss is kept; ``on_epoch`` counts the epochs
+    of all starts in sequence."""
     import torch
 
     threads, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
     torch.set_num_threads(1)
     torch.use_deterministic_algorithms(True)
+    start = time.perf_counter()
     try:
-        return _train(cfg, X, Y, Xv, Yv, on_epoch)
+        kept, scores = None, []
+        for r in range(1 + cfg.restarts):
+            report = (lambda e, tr, va, shift=r * cfg.epochs: on_epoch(shift + e, tr, va)) if on_epoch else None
+            net, hist = _train(cfg, X, Y, Xv, Yv, report, cfg.seed + r)
+            hist.restart = r
+            scores.append(hist.best_score)
+            if kept is None or (np.isfinite(hist.best_score) and not hist.best_score >= kept[1].best_score):
+                kept = (net, hist)
+        kept[1].scores, kept[1].seconds = scores, time.perf_counter() - start
+        return kept
     finally:
         torch.set_num_threads(threads)
         torch.use_deterministic_algorithms(deterministic)
 
 
-def _train(cfg, X, Y, Xv, Yv, on_epoch):  # long: one training loop, read best in one place
+def _train(cfg, X, Y, Xv, Yv, on_epoch, seed: int):  # long: one training loop, read best in one place
     import torch
 
     start = time.perf_counter()
     acts = cfg.activation if isinstance(cfg.activation, list) else [cfg.activation] * len(cfg.layers)
     xs, xc = scalers(X, cfg.scaling)
     ys, yc = scalers(Y, cfg.scaling)
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(seed)
     net, linears = _build(cfg, X.shape[1], Y.shape[1], acts)
-    gen = torch.Generator().manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(seed)
     tx = torch.from_numpy((X - xs) / xc)
     ty = torch.from_numpy((Y - ys) / yc)
     vx = torch.from_numpy((Xv - xs) / xc) if Xv is not None and len(Xv) else None
@@ -166,7 +182,7 @@ def _train(cfg, X, Y, Xv, Yv, on_epoch):  # long: one training loop, read best i
         if cfg.patience is not None and since >= cfg.patience:
             hist.stopped_early = True
             break
-    hist.seconds = time.perf_counter() - start
+    hist.seconds, hist.best_score = time.perf_counter() - start, best
     if best_state is None:  # the loss was never finite
         best_state = [(lin.weight.detach().numpy().copy(), lin.bias.detach().numpy().copy()) for lin in linears]
     return Network([w for w, _ in best_state], [b for _, b in best_state], acts, xs, xc, ys, yc), hist

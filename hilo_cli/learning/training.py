@@ -58,7 +58,8 @@ def train(name: str, comp, data: ComponentData, why: str,
             raise TrainingError(f"training '{name}' gave a loss that is not finite: lower lr, or scale the data")
         arrays, functions, pred = net.to_arrays(), ann_functions(name, net), net.numpy(check_X)
         card.update(losses={"train": hist.train, "validation": hist.validation}, best_epoch=hist.best_epoch,
-                    epochs_run=len(hist.train), stopped_early=hist.stopped_early, seconds=hist.seconds)
+                    epochs_run=len(hist.train), stopped_early=hist.stopped_early, seconds=hist.seconds,
+                    restart_kept=hist.restart, restart_scores=hist.scores)
     else:
         from hilo_cli.learning.gp import fit_gp, predict_numpy, to_arrays
 

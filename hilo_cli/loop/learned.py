@@ -153,7 +153,8 @@ def prepare(problem, previous: Path | None, on_event: Callable[[str, str, dict],
                 on_event(name, "reuse", {})
             continue
         if on_event:
-            on_event(name, "train", {"why": why, "epochs": getattr(comp, "epochs", None)})
+            epochs = comp.epochs * (1 + comp.restarts) if comp.type == "ann" else None
+            on_event(name, "train", {"why": why, "epochs": epochs})
         epoch = (lambda e, tr, va, n=name: on_event(n, "epoch", {"epoch": e, "train": tr, "validation": va})) \
             if on_event else None
         trained[name] = train(name, comp, data, why, epoch)

@@ -15,6 +15,7 @@ LEARNED_TYPES = ("ann", "gp")
 MAX_LAYER_WIDTH = 4096
 MAX_GP_POINTS = 3000  # training points of one GP: its cost grows with their cube (fit) and square (evaluation)
 MAX_SAMPLES = 1_000_000  # rows of data one component is trained on
+MAX_WEIGHTS = 1_000_000  # of one network: it becomes a CasADi expression with as many operations
 
 
 class DataSource(Strict):
@@ -124,12 +125,21 @@ class Ann(_Component):
                                                      "none. Default: standard.")
     seed: int = Field(0, ge=0, description="Seed of the initial weights, the split and the batches: the same "
                                            "seed gives the same weights. Default: 0.")
+    restarts: int = Field(0, ge=0, le=50, description="Train this many more times from seeds seed + 1, seed + 2, "
+                                                      "... (other initial weights and batches, the same split) and "
+                                                      "keep the network with the lowest validation loss. Default: "
+                                                      "0.")
 
     @model_validator(mode="after")
     def _activations(self):
         if isinstance(self.activation, list) and len(self.activation) != len(self.layers):
             raise ValueError(f"{len(self.activation)} activations for {len(self.layers)} hidden layers; give one, "
                              "or one per layer")
+        widths = [len(self.inputs), *self.layers, len(self.outputs)]
+        weights = sum((a + 1) * b for a, b in zip(widths, widths[1:]))
+        if weights > MAX_WEIGHTS:
+            raise ValueError(f"the network has {weights:,} weights and biases; at most {MAX_WEIGHTS:,} (it is rebuilt "
+                             "as a CasADi expression with as many operations)")
         if isinstance(self.validation, float) and not 0 <= self.validation <= 0.9:
             raise ValueError(f"validation is a fraction from 0 to 0.9, got {self.validation}")
         return self
