@@ -135,3 +135,17 @@ def test_every_nmpc_problem_runs_at_every_horizon(name, horizon):
     # obstacle takes 480 (it succeeds; later steps take 10 to 30)
     limit = 499 if (name, horizon) == ("race_car_truth.yaml", 80) else 250
     assert res.infos[0].iterations <= limit
+
+
+def test_a_failed_step_under_continue_applies_inputs_within_their_bounds():
+    """Real-time iteration on the race car has steps whose QP fails (qrqp), leaving an iterate up to 15 outside
+    the bounds; on_solver_failure: continue applied it (delta = 12.5 rad against |delta| <= 0.6) before the
+    inputs were clipped to their bounds."""
+    from hilo_cli.loop.problem import load_problem
+
+    p = load_problem(PROBLEMS / "race_car_truth.yaml", ["controller.solver.name=sqpmethod", "simulation.steps=100",
+                                                         "controller.solver.real_time_iteration=true"])
+    res = run_closed_loop(p)
+    assert sum(not i.success for i in res.infos) > 0  # the case this test is about
+    lb, ub = p.model.bounds["u"]
+    assert np.all(res.U >= lb - 1e-7) and np.all(res.U <= ub + 1e-7)  # the solved steps: within tolerance

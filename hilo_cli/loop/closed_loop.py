@@ -193,6 +193,8 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
                     status = "solver_failure"
                     message = f"the solver failed at step {k} (t = {t:g}): {info.status}"
                     break
+                if not info.success:  # a failed iterate can lie anywhere: the actuators saturate at the bounds
+                    u = np.clip(u, *m.bounds["u"])
             else:
                 u = u_idle
             dt = m.dt if info is None or info.dt is None else info.dt

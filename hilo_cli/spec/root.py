@@ -45,7 +45,8 @@ class Simulation(Strict):
                                 "not use learned components. Default: the spec's model.")
     on_solver_failure: Literal["stop", "continue"] = Field(
         "stop", description="stop: end the run at the first failed solve (results are kept and marked failed); "
-                            "continue: apply the solver's last iterate and go on. Default: stop.")
+                            "continue: apply the solver's last iterate, its inputs clipped to their bounds, and go "
+                            "on. Default: stop.")
 
 
 class Spec(Strict):
