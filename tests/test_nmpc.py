@@ -138,14 +138,30 @@ def test_every_nmpc_problem_runs_at_every_horizon(name, horizon):
 
 
 def test_a_failed_step_under_continue_applies_inputs_within_their_bounds():
-    """Real-time iteration on the race car has steps whose QP fails (qrqp), leaving an iterate up to 15 outside
-    the bounds; on_solver_failure: continue applied it (delta = 12.5 rad against |delta| <= 0.6) before the
-    inputs were clipped to their bounds."""
+    """One SQP iteration per step (sqpmethod, max_iter 1) on the race car has steps whose QP fails (qrqp),
+    leaving an iterate up to 15 outside the bounds; on_solver_failure: continue applied it (delta = 12.5 rad
+    against |delta| <= 0.6) before the inputs were clipped to their bounds."""
+    from hilo_cli.loop.problem import load_problem
+
+    p = load_problem(PROBLEMS / "race_car_truth.yaml", ["controller.solver.name=sqpmethod", "simulation.steps=100",
+                                                         "controller.solver.max_iter=1"])
+    res = run_closed_loop(p)
+    failed = [k for k, i in enumerate(res.infos) if not i.success]
+    assert failed  # the case this test is about
+    lb, ub = p.model.bounds["u"]
+    assert np.all(res.U >= lb - 1e-7) and np.all(res.U <= ub + 1e-7)  # the solved steps: within tolerance
+
+
+def test_a_real_time_iteration_whose_qp_fails_is_solved_by_ipopt():
+    """The same steps under real_time_iteration: IPOPT solves them from the same start, every step succeeds,
+    the status names the fallback, and the closed loop keeps the obstacle (radius 2 at (30, 15))."""
     from hilo_cli.loop.problem import load_problem
 
     p = load_problem(PROBLEMS / "race_car_truth.yaml", ["controller.solver.name=sqpmethod", "simulation.steps=100",
                                                          "controller.solver.real_time_iteration=true"])
     res = run_closed_loop(p)
-    assert sum(not i.success for i in res.infos) > 0  # the case this test is about
-    lb, ub = p.model.bounds["u"]
-    assert np.all(res.U >= lb - 1e-7) and np.all(res.U <= ub + 1e-7)  # the solved steps: within tolerance
+    assert res.success
+    fallbacks = [i for i in res.infos if "after a failed real-time iteration" in i.status]
+    assert fallbacks and all(i.status.startswith("Solve_Succeeded") for i in fallbacks)
+    assert len(fallbacks) < 20 and sum(i.status == "Real_Time_Iteration" for i in res.infos) > 80
+    assert np.min(np.hypot(res.X[:, 0] - 30, res.X[:, 1] - 15)) >= 2.0 - 1e-3

@@ -50,6 +50,12 @@ class NMPC(ControllerKind):
         self._kkt = kkt_residuals(tr) if name == "sqpmethod" else None
         if ctrl.solver.compile and compile_step_function:
             self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration)
+        # a real-time iteration whose QP fails leaves a step that can lie far outside the bounds (qrqp on the
+        # race car: 10 of 300 steps, up to 15 out): that sample is solved by IPOPT from the same start instead
+        self._fallback = ca.nlpsol("nmpc_fallback", "ipopt", tr.nlp, {
+            "print_time": False, "expand": ctrl.solver.expand and not tr.uses_rootfinder, "error_on_fail": False,
+            "ipopt": {"print_level": 0, "sb": "yes", "tol": ctrl.solver.tol, "max_iter": ctrl.solver.max_iter,
+                      "bound_relax_factor": 0.0}}) if ctrl.solver.real_time_iteration else None
         self.prev = None
         self.last_solution = None
         self.internal = model.x0[self.plant_nx:].copy()  # the path variable's current value
@@ -202,6 +208,19 @@ class NMPC(ControllerKind):
             status = "Real_Time_Iteration" if ok else status
         return w, lw, lg, f, ok, status, iters
 
+    def _solve_fallback(self, xc: np.ndarray, t: float, z0: np.ndarray, why: str):
+        tr, m = self.tr, self.model
+        p = np.concatenate([xc, m.p_values, [t]])
+        w0, lw0, lg0 = self._guess(xc, z0)
+        try:
+            sol = self._fallback(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+        except RuntimeError as e:  # an evaluation error (NaN): the failed iteration stands
+            return w0, lw0, lg0, float("nan"), False, f"{why}; IPOPT after it: {solver_message(e)}", -1
+        stats = self._fallback.stats()
+        w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
+        status = f"{stats.get('return_status', 'unknown')} (IPOPT, after a failed real-time iteration: {why})"
+        return w, lw, lg, float(sol["f"]), bool(stats.get("success", False)), status, int(stats.get("iter_count", -1))
+
     def solve(self, x: np.ndarray, t: float = 0.0, z0: np.ndarray | None = None) -> tuple[np.ndarray, SolveInfo]:
         """One sample; solve_time covers the warm-start shift, the solver call and its status check."""
         m, tr = self.model, self.tr
@@ -211,6 +230,8 @@ class NMPC(ControllerKind):
         start = time.perf_counter()
         run = self._solve_compiled if self._compiled is not None else self._solve_nlp
         w, lw, lg, f, ok, status, iters = run(xc, t, z0)
+        if not ok and self._fallback is not None:
+            w, lw, lg, f, ok, status, iters = self._solve_fallback(xc, t, z0, status)
         elapsed = time.perf_counter() - start
         self.prev = (w, lw, lg)
         self.last_solution = w

@@ -107,7 +107,8 @@ class Solver(Strict):
     real_time_iteration: bool = Field(False, description="One SQP iteration per sample (real-time iteration): "
                                       "the shifted previous solution is linearized once and one QP is solved. The "
                                       "fastest mode; a step counts as successful when its QP is solved, not when "
-                                      "the NLP has converged. sqpmethod only. Default: false.")
+                                      "the NLP has converged; a step whose QP fails is solved by IPOPT from the same "
+                                      "start instead (its status says so). sqpmethod only. Default: false.")
 
     @field_validator("options")
     @classmethod
