@@ -18,7 +18,8 @@
    model with hilo's trained weights written into its equation strings (so both solve the same NLP up to the
    soft-constraint formulation: HILO-MPC's slack has a quadratic weight only) and runs against the same plant.
    Median and max wall time of a step (the whole call from x to u), failed steps, max path error after the lap
-   starts and the closest approach to the obstacle's centre (radius 2).
+   starts and the closest approach to the obstacle's centre (radius 2); for real-time iteration, how many
+   steps IPOPT solved because their QP failed (their time is in the median and max).
 """
 
 from __future__ import annotations
@@ -259,17 +260,23 @@ def nmpc(quick: bool) -> list[str]:
     x0 = p.model.x0.copy()
     weights = Network.from_arrays(p.trained["drag"].arrays, 2, 2, [8, 8])
     rows = []
-    configs = {"hilo (shipped: ipopt)": [], "hilo sqpmethod RTI": ["controller.solver.name=sqpmethod",
-                                                                     "controller.solver.real_time_iteration=true"]}
+    configs = {"hilo (shipped: ipopt)": [], "hilo RTI (sqpmethod)": ["controller.solver.name=sqpmethod",
+                                                                       "controller.solver.real_time_iteration=true"]}
+    notes = []
     for name, sets in configs.items():
         q = with_trained(load_problem(ROOT / "problems" / "race_car_learned_drag.yaml", sets), p.trained)
         c = build_controller(q)
+        fallbacks = []
 
-        def step(x, k, c=c):
+        def step(x, k, c=c, fallbacks=fallbacks):
             u, info = c.solve(x, 0.1 * k)
+            if "after a failed real-time iteration" in info.status:
+                fallbacks.append(k)
             return u, info.success
         X, times, fails = closed_loop(step, plant, x0, steps)
         rows.append((name, X, times, fails))
+        if fallbacks:
+            notes.append(f"{name}: {len(fallbacks)} of {steps} steps solved by IPOPT after their QP failed")
     peer = HiloMpcRaceCar(weights)
     X, times, fails = closed_loop(lambda x, k: peer.step(x), plant, x0, steps)
     rows.append(("HILO-MPC (same network, ipopt)", X, times, fails))
@@ -278,6 +285,7 @@ def nmpc(quick: bool) -> list[str]:
     for name, X, times, fails in rows:
         lines.append(f"{name:36s} {np.median(times) * 1e3:8.2f} {times.max() * 1e3:8.2f} {fails:6d} "
                      f"{path_error(X):11.3f} {np.min(np.hypot(X[:, 0] - 30, X[:, 1] - 15)):9.3f}")
+    lines += notes
     ref = np.median(rows[-1][2])
     for name, _, times, _ in rows[:-1]:
         lines.append(f"HILO-MPC median / {name} median: {ref / np.median(times):.1f}x")

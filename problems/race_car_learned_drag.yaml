@@ -5,6 +5,9 @@
 #   hilo run problems/race_car_learned_drag.yaml
 # race_car_nominal.yaml runs the same controller without the network; race_car_truth.yaml the one that knows
 # the drag. docs/learning.md compares the three.
+# Real-time iteration runs its steps in 1.8 ms instead of IPOPT's 12 (bench/learning.py):
+#   hilo run problems/race_car_learned_drag.yaml --set controller.solver.name=sqpmethod \
+#     --set controller.solver.real_time_iteration=true
 hilo: 1
 name: race_car_learned_drag
 description: NMPC on the single-track model plus a network that learned the drag and the understeer.
