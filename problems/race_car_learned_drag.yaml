@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=../schemas/hilo.schema.json
-# The HILO-MPC paper's race car with a learned drag (section "Learning a model part"): the controller's
+# The HILO-MPC paper's race car with a learned drag (its section "Learning the System Dynamics"): the controller's
 # model is the kinematic single-track car with a network in it that is trained on data simulated from the
 # truth (race_car_truth.yaml: drag, rolling resistance, understeer), with one command:
 #   hilo run problems/race_car_learned_drag.yaml
