@@ -112,3 +112,14 @@ def test_a_data_file_with_window_every_and_derived_columns(tmp_path):
     want_x = np.sort(x[keep])
     assert len(X) == len(keep) and np.allclose(X[order, 0], want_x)
     assert np.allclose(np.sort(Y[:, 0]), np.sort(t[keep]))  # 2x - v + t = t
+
+
+def test_a_validation_fraction_leaves_a_row_to_train_on():
+    """4 rows and validation 0.9 held out all four (round(3.6)) and training crashed (exit 3): one row stays."""
+    from hilo_cli.learning.training import split
+
+    X, Y = np.arange(8.0).reshape(4, 2), np.arange(4.0)[:, None]
+    Xt, Yt, Xv, Yv = split(X, Y, 0.9, 0)
+    assert len(Xt) == 1 and len(Xv) == 3
+    assert sorted(np.concatenate([Xt[:, 0], Xv[:, 0]]).tolist()) == X[:, 0].tolist()
+    assert len(split(X[:2], Y[:2], 0.2, 0)[2]) == 0  # round(0.4) = 0: no validation rows

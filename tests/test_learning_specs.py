@@ -196,3 +196,20 @@ def test_the_plant_file_must_be_a_spec_beside_this_one(spec, tmp_path):
     (tmp_path / "s.yaml").write_text(text % "truth.yaml")
     r = cli("validate", tmp_path / "s.yaml")
     assert r.exit_code == 2 and "simulation.plant" in r.output and "state" in r.output, r.output
+
+
+def test_a_gp_on_repeated_inputs_without_noise_is_a_run_failure_with_a_hint(tmp_path):
+    """Each input three times and noise 0: the kernel matrix is singular; exit 1 with what to do (it was exit 3,
+    an internal error)."""
+    x = np.repeat(np.linspace(-1, 1, 20), 3)
+    (tmp_path / "d.csv").write_text("t,x,u,y\n" + "".join(f"{0.1 * i!r},{a!r},0.0,{float(np.sin(a))!r}\n"
+                                                         for i, a in enumerate(x.tolist())))
+    text = SPEC.replace("    type: ann\n", "    type: gp\n    kernel: rbf\n    noise: 0\n").replace(
+        "    layers: [8]\n    epochs: 40\n", "")
+    (tmp_path / "s.yaml").write_text(text)
+    r = cli("train", tmp_path / "s.yaml", "--out", tmp_path / "o")
+    assert r.exit_code == 1 and "Traceback" not in r.output, r.output
+    assert "error: fitting 'f' failed: output 0: the kernel matrix of 'rbf' is not positive definite" in r.output
+    assert "add a white kernel term" in r.output and not (tmp_path / "o").exists()
+    (tmp_path / "s.yaml").write_text(text.replace("noise: 0", "noise: 1.0e-6"))
+    assert cli("train", tmp_path / "s.yaml", "--out", tmp_path / "o").exit_code == 0

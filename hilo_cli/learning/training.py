@@ -30,8 +30,9 @@ class ComponentData:
 
 
 def split(X: np.ndarray, Y: np.ndarray, fraction: float, seed: int):
-    """A seeded random split: (X, Y, Xv, Yv) with round(fraction * rows) rows held out for validation."""
-    n_val = int(round(fraction * len(X)))
+    """A seeded random split: (X, Y, Xv, Yv) with round(fraction * rows) rows held out for validation, and at
+    least one row left to train on."""
+    n_val = min(int(round(fraction * len(X))), len(X) - 1)
     if n_val == 0:
         return X, Y, X[:0], Y[:0]
     order = np.random.default_rng(seed).permutation(len(X))
@@ -65,8 +66,13 @@ def train(name: str, comp, data: ComponentData, why: str,
 
         start = time.perf_counter()
         kernels = [comp.kernel if isinstance(comp.kernel, str) else comp.kernel[o] for o in comp.outputs]
-        outputs = fit_gp(data.X, data.Y, kernels, mean=comp.mean, noise=comp.noise, normalize=comp.normalize,
-                         restarts=comp.restarts, seed=comp.seed)
+        try:
+            outputs = fit_gp(data.X, data.Y, kernels, mean=comp.mean, noise=comp.noise, normalize=comp.normalize,
+                             restarts=comp.restarts, seed=comp.seed)
+        except (ValueError, np.linalg.LinAlgError) as e:  # a kernel matrix that is not positive definite
+            why = str(e).splitlines()[0].split(" ((")[0][:200]
+            raise TrainingError(f"fitting '{name}' failed: {why} (repeated or very close inputs need noise: raise "
+                                "noise or add a white kernel term)") from None
         arrays, functions = to_arrays(outputs), gp_functions(name, outputs)
         pred = predict_numpy(outputs, check_X)[0]
         card.update(seconds=time.perf_counter() - start,
