@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "hilo_cli"
 
 # package -> the packages it may import (its own modules always); "core" is hilo_cli/__init__.py and errors.py
-LAYERS = ["core", "load", "spec", "lang", "model", "learning", "ocp", "embedded", "control", "loop", "output", "hil", "cli"]
+LAYERS = ["core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control", "loop",
+          "output", "hil", "cli"]
 ALLOWED = {
     "core": set(),
     "load": {"core"},
@@ -23,11 +24,13 @@ ALLOWED = {
     "model": {"core", "load", "spec", "lang"},
     "learning": {"core", "load", "spec", "lang", "model"},
     "ocp": {"core", "load", "spec", "lang", "model"},
+    "estimation": {"core", "load", "spec", "lang", "model", "ocp"},
     "embedded": {"core", "templates"},
     "control": {"core", "load", "spec", "lang", "model", "ocp", "embedded"},
-    "loop": {"core", "load", "spec", "lang", "model", "learning", "ocp", "control"},
-    "output": {"core", "load", "spec", "lang", "model", "learning", "ocp", "control", "loop"},
-    "hil": {"core", "load", "spec", "lang", "model", "learning", "ocp", "embedded", "control", "loop", "output"},
+    "loop": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "control"},
+    "output": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "control", "loop"},
+    "hil": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control", "loop",
+            "output"},
     "cli": set(LAYERS) - {"cli"},
     "main": {"cli"},
 }

@@ -1,0 +1,1 @@
+"""State estimation: Kalman filters (linear, extended, unscented) on a model's discretized step and outputs."""

@@ -1,0 +1,167 @@
+"""The Kalman filters against filterpy's on the same models and noise sequences, step by step, and the
+linear filter's steady-state gain against scipy's discrete Riccati equation."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from hilo_cli.estimation.kalman import KalmanFilter
+from hilo_cli.estimation.system import EstimationSystem
+from hilo_cli.estimation.ukf import UnscentedKalmanFilter
+
+from helpers import LQ_A, LQ_B, matrix_text, problem_from_text
+
+filterpy_kalman = pytest.importorskip("filterpy.kalman")
+
+C = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+LINEAR = f"""hilo: 1
+name: lin
+model:
+  time: discrete
+  dt: 0.1
+  states: {{x1: {{}}, x2: {{}}, x3: {{}}}}
+  inputs: {{u1: {{}}, u2: {{}}}}
+  linear:
+    A: {matrix_text(LQ_A)}
+    B: {matrix_text(LQ_B)}
+    C: {matrix_text(C)}
+"""
+
+# HILO-MPC's CSTR of its estimator examples (Schaffner-Zeitz constants as in the estimation issue); the
+# temperature-like state x2 is measured
+CSTR = """hilo: 1
+name: cstr
+model:
+  dt: 0.1
+  states: {x1: {}, x2: {}}
+  inputs: {u: {}}
+  parameters: {a1: {value: 0.2674}, a2: {value: 1.815}, b1: {value: 1.05e14}, b2: {value: 4.92e13},
+               g: {value: 1.5476}, E: {value: 34.2583}}
+  equations: |
+    dx1/dt = -a1*x1 + b1*exp(-E/(1 + x2))*(1 - x1)
+    dx2/dt = -a2*x2 + b2*exp(-E/(1 + x2))*(1 - x1) + g*u
+  outputs:
+    y: {expr: x2}
+  x0: {x1: 0.5, x2: 0}
+  discretization: {method: rk4}
+"""
+
+Q3, R2 = np.diag([1e-3, 2e-3, 5e-4]), np.diag([1e-2, 4e-3])
+
+
+def noisy_run(system, x0, U, Qn, Rn, seed):
+    """Truth and measurements: x_{k+1} = f(x_k, u_k) + w_k, y_k = h(x_k) + v_k, seeded."""
+    rng = np.random.default_rng(seed)
+    X, Y, x = [], [], np.asarray(x0, dtype=float)
+    p = system.model.p_values
+    for u in U:
+        X.append(x)
+        Y.append(np.array(system.h(x, u, p, 0.0)).ravel() + rng.multivariate_normal(np.zeros(system.ny), Rn))
+        x = np.array(system.f(x, u, p, 0.0)).ravel() + rng.multivariate_normal(np.zeros(system.nx), Qn)
+    return np.array(X), np.array(Y)
+
+
+def test_kalman_filter_equals_filterpy_and_its_gain_the_riccati_one():
+    system = EstimationSystem(problem_from_text(LINEAR).model)
+    rng = np.random.default_rng(4)
+    U = rng.normal(size=(300, 2))
+    X, Y = noisy_run(system, [1.0, -1.0, 0.5], U, Q3, R2, 5)
+    x0, P0 = np.zeros(3), np.eye(3) * 0.5
+    ours = KalmanFilter(system, x0, P0, Q3, R2, linearize_at=(np.zeros(3), np.zeros(2)))
+    ref = filterpy_kalman.KalmanFilter(dim_x=3, dim_z=2, dim_u=2)
+    ref.x, ref.P, ref.F, ref.B, ref.H, ref.Q, ref.R = x0.copy(), P0.copy(), np.array(LQ_A), np.array(LQ_B), \
+        np.array(C), Q3, R2
+    for y, u in zip(Y, U):
+        ours.update(y, u)
+        ref.update(y)
+        assert np.max(np.abs(ours.x - ref.x)) < 1e-10 and np.max(np.abs(ours.P - ref.P)) < 1e-10
+        ours.predict(u)
+        ref.predict(u=u)
+        assert np.max(np.abs(ours.x - ref.x)) < 1e-10 and np.max(np.abs(ours.P - ref.P)) < 1e-10
+    # the predicted covariance's fixed point is the DARE's; the gain after 300 steps is its gain
+    A, Cm = np.array(LQ_A), np.array(C)
+    Pinf = sl.solve_discrete_are(A.T, Cm.T, Q3, R2)
+    Kinf = Pinf @ Cm.T @ np.linalg.inv(Cm @ Pinf @ Cm.T + R2)
+    assert np.max(np.abs(ours.K - Kinf)) < 1e-8
+    assert np.max(np.abs(ours.P - Pinf)) < 1e-8
+    # and it estimates: the error after the transient is of the size the covariance says
+    err = []
+    est = KalmanFilter(system, x0, P0, Q3, R2, linearize_at=(np.zeros(3), np.zeros(2)))
+    for x, y, u in zip(X, Y, U):
+        est.update(y, u)
+        err.append((x - est.x) ** 2 / np.diag(est.P))
+        est.predict(u)
+    assert 0.7 < np.mean(err[50:]) < 1.3  # normalized squared error: 1 on average for a consistent filter
+
+
+def cstr_run(steps=200, seed=2):
+    system = EstimationSystem(problem_from_text(CSTR).model)
+    U = np.full((steps, 1), -0.002)
+    X, Y = noisy_run(system, [0.5, 0.0], U, np.diag([1e-6, 1e-7]), np.array([[1e-4]]), seed)
+    return system, U, X, Y
+
+
+def test_extended_kalman_filter_equals_filterpys():
+    system, U, X, Y = cstr_run()
+    p = system.model.p_values
+    x0, P0, Q, R = np.zeros(2), np.diag([0.25, 0.25]), np.diag([1e-6, 1e-7]), np.array([[1e-4]])
+    ours = KalmanFilter(system, x0, P0, Q, R)
+    ref = filterpy_kalman.ExtendedKalmanFilter(dim_x=2, dim_z=1)
+    ref.x, ref.P, ref.Q, ref.R = x0.copy(), P0.copy(), Q, R
+
+    def hx(x):
+        return np.array(system.h(x, [0.0], p, 0.0)).ravel()
+
+    def H(x):
+        return np.array(system.H(x, [0.0], p, 0.0))
+
+    for y, u in zip(Y, U):
+        ours.update(y, u)
+        ref.update(y, H, hx)
+        assert np.max(np.abs(ours.x - ref.x)) < 1e-10 and np.max(np.abs(ours.P - ref.P)) < 1e-10
+        ref.F = np.array(system.A(ref.x, u, p, 0.0))
+        ref.predict_x = lambda u_, u=u: setattr(ref, "x", np.array(system.f(ref.x, u, p, 0.0)).ravel())
+        ours.predict(u)
+        ref.predict()
+        assert np.max(np.abs(ours.x - ref.x)) < 1e-10 and np.max(np.abs(ours.P - ref.P)) < 1e-10
+    assert np.max(np.abs(ours.x - X[-1])) < 0.05  # from the guess (0, 0) to near the truth
+
+
+@pytest.mark.parametrize("alpha, beta, kappa", [(1.0, 0.0, 1.0), (0.5, 2.0, 0.0), (1e-1, 2.0, 1.0)])
+def test_unscented_kalman_filter_equals_filterpys(alpha, beta, kappa):
+    system, U, X, Y = cstr_run()
+    p = system.model.p_values
+    x0, P0, Q, R = np.zeros(2), np.diag([0.25, 0.25]), np.diag([1e-6, 1e-7]), np.array([[1e-4]])
+    ours = UnscentedKalmanFilter(system, x0, P0, Q, R, alpha=alpha, beta=beta, kappa=kappa)
+    points = filterpy_kalman.MerweScaledSigmaPoints(2, alpha=alpha, beta=beta, kappa=kappa)
+    state = {"u": U[0]}
+
+    def fx(x, dt):
+        return np.array(system.f(x, state["u"], p, 0.0)).ravel()
+
+    def hx(x):
+        return np.array(system.h(x, state["u"], p, 0.0)).ravel()
+
+    ref = filterpy_kalman.UnscentedKalmanFilter(dim_x=2, dim_z=1, dt=0.1, hx=hx, fx=fx, points=points)
+    ref.x, ref.P, ref.Q, ref.R = x0.copy(), P0.copy(), Q, R
+    ref.sigmas_f = points.sigma_points(x0, P0)  # filterpy draws them at its first predict; ours at the start
+    for y, u in zip(Y, U):
+        state["u"] = u
+        ours.update(y, u)
+        ref.update(y)
+        assert np.max(np.abs(ours.x - ref.x)) < 1e-10 and np.max(np.abs(ours.P - ref.P)) < 1e-10
+        ours.predict(u)
+        ref.predict()
+        assert np.max(np.abs(ours.x - ref.x)) < 1e-10 and np.max(np.abs(ours.P - ref.P)) < 1e-10
+
+
+def test_bad_filter_settings_are_refused():
+    system = EstimationSystem(problem_from_text(LINEAR).model)
+    with pytest.raises(ValueError, match="Q is 3 x 3, got 2 x 2"):
+        KalmanFilter(system, np.zeros(3), np.eye(3), np.eye(2), R2)
+    with pytest.raises(ValueError, match="P0 is not symmetric"):
+        KalmanFilter(system, np.zeros(3), [[1, 2, 0], [0, 1, 0], [0, 0, 1]], Q3, R2)
+    with pytest.raises(ValueError, match="'z' is not an output"):
+        EstimationSystem(problem_from_text(LINEAR).model, ["z"])
+    with pytest.raises(ValueError, match="must be positive"):
+        UnscentedKalmanFilter(system, np.zeros(3), np.eye(3), Q3, R2, alpha=1.0, kappa=-3.0)
