@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from hilo_cli.control.base import SolveInfo, build_controller, solver_message
+from hilo_cli.loop.estimate import Sensors
 from hilo_cli.loop.problem import Problem
 from hilo_cli.model.plant import Plant
 from hilo_cli.ocp.constraints import DT
@@ -171,6 +172,7 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     meter = _ModelError(problem)
     if controller is None:
         controller = build_controller(problem)
+    sensors = Sensors.of(problem)
     setup = time.perf_counter() - t_setup
     ref_names, ref_fn = _reference_fn(problem)
     x = m.x0.copy()
@@ -183,11 +185,13 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
         message = f"no algebraic variables consistent with the initial state: {solver_message(e)}"
     trace = _Trace(x, z)
     t, last_checkpoint = 0.0, time.monotonic()
+    u_prev = u_idle
     try:
         for k in range(sim.steps if status == "completed" else 0):
             info = None
+            x_seen = x if sensors is None else sensors.estimate(plant, x, u_prev, t, trace, k)
             if controller is not None:
-                u, info = controller.solve(x, t, z)
+                u, info = controller.solve(x_seen, t, z)
                 trace.infos.append(info)
                 if not info.success and sim.on_solver_failure == "stop":
                     status = "solver_failure"
@@ -210,6 +214,9 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
                 status = "simulation_failure"
                 message = f"the plant's simulation failed in step {k}: {solver_message(e)}"
                 break
+            if sensors is not None:
+                x = sensors.after_step(x, u, t)
+            u_prev = u
             meter.add(x_before, z_before, u, t, dt, x)
             trace.add(k, info, u, y, ref, x, plant.z.copy() if m.nz else np.zeros(0), dt)
             t = t + dt if info is not None and info.dt is not None else (k + 1) * m.dt

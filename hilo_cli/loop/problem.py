@@ -103,5 +103,9 @@ def with_trained(problem: Problem, trained: dict) -> Problem:
 
 
 def check_problem(problem: Problem) -> None:
-    """What `hilo validate` checks beyond loading: the controller as a run would set it up (nothing compiled)."""
+    """What `hilo validate` checks beyond loading: the controller as a run would set it up (nothing compiled),
+    the estimator and the plant's noise."""
     check_controller(problem)
+    from hilo_cli.loop.estimate import Sensors
+
+    Sensors.of(problem)

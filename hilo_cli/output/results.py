@@ -71,6 +71,21 @@ def _mismatch(problem: Problem, res: LoopResult) -> dict | None:
             "steps_without_prediction": int(len(E) - len(ok))}
 
 
+def _estimation(problem: Problem, res: LoopResult) -> dict | None:
+    """The estimator's error against the true state over the steps: RMS and max per state, and the share of
+    the steps where the truth lay inside the estimate's 3-sigma band."""
+    est = problem.spec.estimator
+    states = problem.model.states
+    if est is None or not all(f"est_{s}" in res.extra for s in states) or res.steps == 0:
+        return None
+    E = np.column_stack([res.extra[f"est_{s}"] for s in states]) - res.X[:res.steps]
+    S = np.column_stack([res.extra[f"std_{s}"] for s in states])
+    return {"type": est.type,
+            "rms_error": {s: _num(np.sqrt(np.mean(E[:, i] ** 2))) for i, s in enumerate(states)},
+            "max_error": {s: _num(np.max(np.abs(E[:, i]))) for i, s in enumerate(states)},
+            "inside_3_sigma": {s: _num(np.mean(np.abs(E[:, i]) <= 3 * S[:, i])) for i, s in enumerate(states)}}
+
+
 def summary(problem: Problem, res: LoopResult) -> dict:
     times = np.array([i.solve_time for i in res.infos]) if res.infos else np.zeros(0)
     m = problem.model
@@ -97,6 +112,7 @@ def summary(problem: Problem, res: LoopResult) -> dict:
         "controller": problem.spec.controller.type if problem.spec.controller else None,
         "max_slack": _num(np.max(res.extra["max_slack"], initial=0.0)) if "max_slack" in res.extra else None,
         "model_mismatch": _mismatch(problem, res),
+        "estimation": _estimation(problem, res),
         "steps": [{"k": k, "t": _num(res.t[k]) if k < len(res.t) else None, "status": i.status, "success": i.success,
                    "iterations": i.iterations, "solve_time_s": i.solve_time, "cost": _num(i.cost),
                    **({"slack": _num(i.extra["max_slack"])} if "max_slack" in i.extra else {})}

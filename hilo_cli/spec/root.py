@@ -9,6 +9,7 @@ from pydantic import Discriminator, Field, Tag
 from hilo_cli.spec.base import Name, Strict
 from hilo_cli.spec.codegen import Codegen
 from hilo_cli.spec.control import Controller
+from hilo_cli.spec.estimation import Estimator, Noise
 from hilo_cli.spec.learning import Learned
 from hilo_cli.spec.model import Model
 
@@ -43,6 +44,8 @@ class Simulation(Strict):
                                 "model: a model section, or {file: other.yaml} (a spec in the same folder). It has "
                                 "the model's states, inputs and algebraic variables, by name and in order, and may "
                                 "not use learned components. Default: the spec's model.")
+    noise: Noise | None = Field(None, description="Seeded Gaussian process and measurement noise of the plant. "
+                                "Default: none.")
     on_solver_failure: Literal["stop", "continue"] = Field(
         "stop", description="stop: end the run at the first failed solve (results are kept and marked failed); "
                             "continue: apply the solver's last iterate, its inputs clipped to their bounds, and go "
@@ -60,6 +63,9 @@ class Spec(Strict):
     controller: Controller | None = Field(None, description="The controller, chosen by its type: nmpc, lmpc, "
                                                             "lqr or pid. Default: none (open-loop simulation "
                                                             "with zero inputs).")
+    estimator: Estimator | None = Field(None, description="A state estimator, chosen by its type: kf, ekf or "
+                                        "ukf. The controller then gets its estimate from the noisy measurements "
+                                        "instead of the true state. Default: none.")
     learned: dict[Name, Learned] = Field(default_factory=dict, description="Learned components by name, each "
                                          "called by that name in equations, outputs, costs, constraints and "
                                          "references: type ann (a neural network) or gp (a Gaussian process). "

@@ -13,6 +13,7 @@ from hilo_cli import FORMAT_VERSION
 from hilo_cli.errors import Location, SpecError, SpecErrors, dotted, suggest
 from hilo_cli.load.source_map import SourceMap
 from hilo_cli.spec.control import CONTROLLER_TYPES
+from hilo_cli.spec.estimation import ESTIMATOR_TYPES
 from hilo_cli.spec.learning import LEARNED_TYPES
 from hilo_cli.spec.root import Spec
 
@@ -104,7 +105,7 @@ def _user_loc(loc: tuple) -> tuple:
     """The location as the user wrote it: pydantic puts the member of a tagged union into it (controller.nmpc,
     learned.drag.ann, simulation.plant.model), a key that is in no file."""
     for prefix, n, tags in ((("controller",), 1, CONTROLLER_TYPES), (("learned",), 2, LEARNED_TYPES),
-                            (("simulation", "plant"), 2, ("model", "file"))):
+                            (("estimator",), 1, ESTIMATOR_TYPES), (("simulation", "plant"), 2, ("model", "file"))):
         if loc[:len(prefix)] == prefix and len(loc) > n and loc[n] in tags:
             return loc[:n] + loc[n + 1:]
     return loc
@@ -113,7 +114,7 @@ def _user_loc(loc: tuple) -> tuple:
 def _tag_at(data: Any, loc: tuple) -> str | None:
     """The type of the tagged union the location is in (what _fields_at needs to pick its member)."""
     try:
-        part = data["controller"] if loc[:1] == ("controller",) else \
+        part = data[loc[0]] if loc[:1] in (("controller",), ("estimator",)) else \
             data["learned"][loc[1]] if loc[:1] == ("learned",) and len(loc) > 1 else None
     except (KeyError, TypeError, IndexError):
         return None
@@ -126,7 +127,7 @@ def _one(err: dict, smap: SourceMap, tag: str | None) -> SpecError:
     got = err.get("input")
     if typ in ("union_tag_invalid", "union_tag_not_found"):
         what, types = ("learned component", LEARNED_TYPES) if loc[:1] == ("learned",) else \
-            ("controller", CONTROLLER_TYPES)
+            ("estimator", ESTIMATOR_TYPES) if loc[:1] == ("estimator",) else ("controller", CONTROLLER_TYPES)
         kinds = ", ".join(types)
         if typ == "union_tag_not_found":
             return SpecError(f"missing the {what} type; one of {kinds}", smap.locate(loc), dotted(loc),

@@ -1,0 +1,131 @@
+"""The estimator in the closed loop from the command line: its estimates are filterpy's on the measurements the
+loop recorded, the noise is reproducible by seed, and bad settings are one located line."""
+
+import csv
+import json
+import re
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from hilo_cli.cli.app import app
+
+filterpy_kalman = pytest.importorskip("filterpy.kalman")
+
+SPEC = """hilo: 1
+name: cstr_ekf
+model:
+  dt: 0.1
+  states: {x1: {}, x2: {}}
+  inputs: {u: {}}
+  parameters: {a1: {value: 0.2674}, a2: {value: 1.815}, b1: {value: 1.05e14}, b2: {value: 4.92e13},
+               g: {value: 1.5476}, E: {value: 34.2583}}
+  equations: |
+    dx1/dt = -a1*x1 + b1*exp(-E/(1 + x2))*(1 - x1)
+    dx2/dt = -a2*x2 + b2*exp(-E/(1 + x2))*(1 - x1) + g*u
+  outputs:
+    y: {expr: x2}
+  x0: {x1: 0.5, x2: 0}
+  discretization: {method: rk4}
+estimator:
+  type: ekf
+  x0: {x1: 0, x2: 0}
+  P0: [0.25, 0.25]
+  Q: [1.0e-6, 1.0e-7]
+  R: 1.0e-4
+simulation:
+  steps: 120
+  noise: {measurement: {y: 0.01}, seed: 1}
+"""
+
+
+def cli(*args):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def table(path):
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) if r[k] else np.nan for r in rows]) for k in rows[0]}
+
+
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+def test_the_loops_estimates_are_filterpys_on_its_measurements(tmp_path, kind):
+    from hilo_cli.estimation.system import EstimationSystem
+    from hilo_cli.loop.problem import load_problem
+
+    text = SPEC.replace("type: ekf", f"type: {kind}" + ("\n  alpha: 1\n  beta: 0\n  kappa: 1" if kind == "ukf" else ""))
+    (tmp_path / "s.yaml").write_text(text)
+    r = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "o", "--no-plots")
+    assert r.exit_code == 0, r.output
+    tr = table(tmp_path / "o" / "trajectory.csv")
+    system = EstimationSystem(load_problem(tmp_path / "s.yaml").model)
+    p = system.model.p_values
+    x0, P0, Q, R = np.zeros(2), np.diag([0.25, 0.25]), np.diag([1e-6, 1e-7]), np.array([[1e-4]])
+    if kind == "ekf":
+        ref = filterpy_kalman.ExtendedKalmanFilter(dim_x=2, dim_z=1)
+        ref.x, ref.P, ref.Q, ref.R = x0.copy(), P0.copy(), Q, R
+    else:
+        pts = filterpy_kalman.MerweScaledSigmaPoints(2, alpha=1.0, beta=0.0, kappa=1.0)
+        ref = filterpy_kalman.UnscentedKalmanFilter(
+            dim_x=2, dim_z=1, dt=0.1, points=pts, fx=lambda x, dt: np.array(system.f(x, [0.0], p, 0.0)).ravel(),
+            hx=lambda x: np.array(system.h(x, [0.0], p, 0.0)).ravel())
+        ref.x, ref.P, ref.Q, ref.R = x0.copy(), P0.copy(), Q, R
+        ref.sigmas_f = pts.sigma_points(x0, P0)
+    steps = len(tr["t"]) - 1
+    for k in range(steps):
+        y = np.array([tr["meas_y"][k]])
+        if kind == "ekf":
+            ref.update(y, lambda x: np.array(system.H(x, [0.0], p, 0.0)),
+                       lambda x: np.array(system.h(x, [0.0], p, 0.0)).ravel())
+        else:
+            ref.update(y)
+        assert abs(tr["est_x1"][k] - ref.x[0]) < 1e-10 and abs(tr["est_x2"][k] - ref.x[1]) < 1e-10
+        assert abs(tr["std_x1"][k] - np.sqrt(ref.P[0, 0])) < 1e-10
+        if kind == "ekf":
+            ref.F = np.array(system.A(ref.x, [0.0], p, 0.0))
+            ref.predict_x = lambda u: setattr(ref, "x", np.array(system.f(ref.x, [0.0], p, 0.0)).ravel())
+        ref.predict()
+    # the measurement noise has the declared size, and the estimate converges from its wrong guess
+    assert abs(np.nanstd(tr["meas_y"] - tr["y"]) - 0.01) < 0.002
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())["estimation"]
+    assert s["type"] == kind and s["inside_3_sigma"]["x2"] > 0.9
+    assert abs(tr["est_x1"][steps - 1] - tr["x1"][steps - 1]) < 0.02
+
+
+def test_noise_is_reproducible_by_seed(tmp_path):
+    text = SPEC.replace("noise: {measurement: {y: 0.01}, seed: 1}",
+                        "noise: {measurement: {y: 0.01}, process: {x1: 1.0e-3, x2: 1.0e-4}, seed: 1}")
+    (tmp_path / "s.yaml").write_text(text)
+    outs = []
+    for name, sets in (("a", []), ("b", []), ("c", ["--set", "simulation.noise.seed=2"])):
+        assert cli("run", tmp_path / "s.yaml", "--out", tmp_path / name, "--no-plots", *sets).exit_code == 0
+        outs.append((tmp_path / name / "trajectory.csv").read_bytes())
+    assert outs[0] == outs[1] and outs[0] != outs[2]
+    tr = table(tmp_path / "a" / "trajectory.csv")
+    assert np.nanmax(np.abs(tr["x1"][1:] - tr["x1"][:-1])) > 0  # the process noise moves the truth
+
+
+BAD = [
+    (("P0: [0.25, 0.25]", "P0: [0.25, -0.25]"), "estimator.P0: a weight matrix must be positive semidefinite"),
+    (("P0: [0.25, 0.25]", "P0: [0.25, 0]"), "estimator.P0: P0 must be positive definite"),
+    (("Q: [1.0e-6, 1.0e-7]", "Q: [1.0e-6, 1.0e-7, 1.0]"), "estimator.Q: a diagonal weight over 2 variables needs 2"),
+    (("R: 1.0e-4", "R: [[1, 0], [0, 1]]"), "estimator.R: the weight must be 1x1, got 2x2"),
+    (("type: ekf", "type: ekf\n  measurements: [z]"), "estimator.measurements.z: 'z' is not an output of the model"),
+    (("type: ekf", "type: pf"), "estimator.type: unknown estimator type 'pf'; expected one of kf, ekf, ukf"),
+    (("x0: {x1: 0, x2: 0}", "x0: {x1: 0, x3: 0}"), "estimator.x0.x3: 'x3' is not a state of the model"),
+    (("measurement: {y: 0.01}", "measurement: {w: 0.01}"), "simulation.noise.measurement.w: 'w' is not a measured"),
+]
+
+
+@pytest.mark.parametrize("how, message", BAD, ids=[m for _, m in BAD])
+def test_bad_estimator_settings_are_one_located_line(tmp_path, how, message):
+    old, new = how
+    assert old in SPEC
+    (tmp_path / "s.yaml").write_text(SPEC.replace(old, new, 1))
+    for command in ("validate", "run"):
+        r = cli(command, tmp_path / "s.yaml", *([] if command == "validate" else ["--out", tmp_path / "o"]))
+        lines = r.output.strip().splitlines()
+        assert r.exit_code == 2 and len(lines) == 1 and "Traceback" not in r.output, r.output
+        assert re.match(r"error: .*s\.yaml:\d+:\d+: ", lines[0]) and message in lines[0], lines[0]
