@@ -36,6 +36,7 @@ estimator:
   R: 1.0e-4
 simulation:
   steps: 120
+  inputs: {u: "-0.002 + 0.01*sin(t)"}
   noise: {measurement: {y: 0.01}, seed: 1}
 """
 
@@ -63,13 +64,15 @@ def test_the_loops_estimates_are_filterpys_on_its_measurements(tmp_path, kind):
     system = EstimationSystem(load_problem(tmp_path / "s.yaml").model)
     p = system.model.p_values
     x0, P0, Q, R = np.zeros(2), np.diag([0.25, 0.25]), np.diag([1e-6, 1e-7]), np.array([[1e-4]])
+    held = {"u": [0.0]}  # the input over the coming interval, as the loop applied it
+    assert np.allclose(tr["u"][:-1], -0.002 + 0.01 * np.sin(tr["t"][:-1]), rtol=0, atol=1e-15)
     if kind == "ekf":
         ref = filterpy_kalman.ExtendedKalmanFilter(dim_x=2, dim_z=1)
         ref.x, ref.P, ref.Q, ref.R = x0.copy(), P0.copy(), Q, R
     else:
         pts = filterpy_kalman.MerweScaledSigmaPoints(2, alpha=1.0, beta=0.0, kappa=1.0)
         ref = filterpy_kalman.UnscentedKalmanFilter(
-            dim_x=2, dim_z=1, dt=0.1, points=pts, fx=lambda x, dt: np.array(system.f(x, [0.0], p, 0.0)).ravel(),
+            dim_x=2, dim_z=1, dt=0.1, points=pts, fx=lambda x, dt: np.array(system.f(x, held["u"], p, 0.0)).ravel(),
             hx=lambda x: np.array(system.h(x, [0.0], p, 0.0)).ravel())
         ref.x, ref.P, ref.Q, ref.R = x0.copy(), P0.copy(), Q, R
         ref.sigmas_f = pts.sigma_points(x0, P0)
@@ -83,9 +86,10 @@ def test_the_loops_estimates_are_filterpys_on_its_measurements(tmp_path, kind):
             ref.update(y)
         assert abs(tr["est_x1"][k] - ref.x[0]) < 1e-10 and abs(tr["est_x2"][k] - ref.x[1]) < 1e-10
         assert abs(tr["std_x1"][k] - np.sqrt(ref.P[0, 0])) < 1e-10
+        held["u"] = [tr["u"][k]]
         if kind == "ekf":
-            ref.F = np.array(system.A(ref.x, [0.0], p, 0.0))
-            ref.predict_x = lambda u: setattr(ref, "x", np.array(system.f(ref.x, [0.0], p, 0.0)).ravel())
+            ref.F = np.array(system.A(ref.x, held["u"], p, 0.0))
+            ref.predict_x = lambda u: setattr(ref, "x", np.array(system.f(ref.x, held["u"], p, 0.0)).ravel())
         ref.predict()
     # the measurement noise has the declared size, and the estimate converges from its wrong guess
     assert abs(np.nanstd(tr["meas_y"] - tr["y"]) - 0.01) < 0.002
@@ -116,6 +120,8 @@ BAD = [
     (("type: ekf", "type: pf"), "estimator.type: unknown estimator type 'pf'; expected one of kf, ekf, ukf"),
     (("x0: {x1: 0, x2: 0}", "x0: {x1: 0, x3: 0}"), "estimator.x0.x3: 'x3' is not a state of the model"),
     (("measurement: {y: 0.01}", "measurement: {w: 0.01}"), "simulation.noise.measurement.w: 'w' is not a measured"),
+    (('inputs: {u: "-0.002 + 0.01*sin(t)"}', 'inputs: {v: "1"}'), "simulation.inputs.v: 'v' is not an input"),
+    (('inputs: {u: "-0.002 + 0.01*sin(t)"}', 'inputs: {u: "1 + x1"}'), "simulation.inputs.u: unknown name 'x1'"),
 ]
 
 
@@ -129,3 +135,20 @@ def test_bad_estimator_settings_are_one_located_line(tmp_path, how, message):
         lines = r.output.strip().splitlines()
         assert r.exit_code == 2 and len(lines) == 1 and "Traceback" not in r.output, r.output
         assert re.match(r"error: .*s\.yaml:\d+:\d+: ", lines[0]) and message in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+def test_the_shipped_cstr_estimators_find_the_unmeasured_concentration(tmp_path, kind):
+    """problems/cstr_ekf.yaml and cstr_ukf.yaml: from the guess (0, 0) against the truth (0.5, 0), measuring the
+    temperature only, the concentration's error (against the CVODES-simulated plant) falls below 0.02 within
+    3 s (24 steps measured) and stays there; 3 sigma covers the error at (nearly) every step."""
+    from helpers import PROBLEMS
+
+    r = cli("run", PROBLEMS / f"cstr_{kind}.yaml", "--out", tmp_path / "o", "--no-plots")
+    assert r.exit_code == 0, r.output
+    tr = table(tmp_path / "o" / "trajectory.csv")
+    e = np.abs(tr["est_x1"][:-1] - tr["x1"][:-1])
+    late = np.flatnonzero(e >= 0.02)
+    assert len(late) and late[-1] < 30 and e[-1] < 0.005
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())["estimation"]
+    assert s["inside_3_sigma"]["x1"] >= 0.98 and s["inside_3_sigma"]["x2"] >= 0.98

@@ -13,6 +13,7 @@ import numpy as np
 
 from hilo_cli.control.base import SolveInfo, build_controller, solver_message
 from hilo_cli.loop.estimate import Sensors
+from hilo_cli.loop.inputs import input_schedule
 from hilo_cli.loop.problem import Problem
 from hilo_cli.model.plant import Plant
 from hilo_cli.ocp.constraints import DT
@@ -173,6 +174,7 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     if controller is None:
         controller = build_controller(problem)
     sensors = Sensors.of(problem)
+    schedule = input_schedule(problem)
     setup = time.perf_counter() - t_setup
     ref_names, ref_fn = _reference_fn(problem)
     x = m.x0.copy()
@@ -200,7 +202,7 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
                 if not info.success:  # a failed iterate can lie anywhere: the actuators saturate at the bounds
                     u = np.clip(u, *m.bounds["u"])
             else:
-                u = u_idle
+                u = u_idle if schedule is None else schedule(t)
             dt = m.dt if info is None or info.dt is None else info.dt
             y = plant.output(x, u, t)
             ref = None

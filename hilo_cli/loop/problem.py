@@ -107,5 +107,7 @@ def check_problem(problem: Problem) -> None:
     the estimator and the plant's noise."""
     check_controller(problem)
     from hilo_cli.loop.estimate import Sensors
+    from hilo_cli.loop.inputs import input_schedule
 
     Sensors.of(problem)
+    input_schedule(problem)

@@ -67,6 +67,11 @@ def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: 
             ax.step(t, y, where="post", label=name, color="C0")
         else:
             ax.plot(t, y, label=name, color="C0")
+        est, std = res.extra.get(f"est_{name}"), res.extra.get(f"std_{name}")
+        if est is not None and std is not None:  # the estimator's estimate with its 3-sigma band
+            te = res.t[:len(est)]
+            ax.plot(te, est, color="C4", linewidth=1, label="estimate")
+            ax.fill_between(te, est - 3 * std, est + 3 * std, color="C4", alpha=0.2, linewidth=0, label="3 sigma")
         ref = res.refs.get(f"ref_{name}")
         if ref is not None:
             ax.plot(res.t[:len(ref)], ref, "--", color="C1", label="reference")

@@ -44,6 +44,9 @@ class Simulation(Strict):
                                 "model: a model section, or {file: other.yaml} (a spec in the same folder). It has "
                                 "the model's states, inputs and algebraic variables, by name and in order, and may "
                                 "not use learned components. Default: the spec's model.")
+    inputs: dict[Name, str | float] = Field(default_factory=dict, description="Without a controller: each input "
+                                            "as an expression of time t and the parameters, e.g. {u: '-0.002'} or "
+                                            "{F: '1 + sin(2*t)'}; inputs not named stay at rest. Default: none.")
     noise: Noise | None = Field(None, description="Seeded Gaussian process and measurement noise of the plant. "
                                 "Default: none.")
     on_solver_failure: Literal["stop", "continue"] = Field(

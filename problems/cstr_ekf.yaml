@@ -1,0 +1,42 @@
+# yaml-language-server: $schema=../schemas/hilo.schema.json
+# HILO-MPC's estimator example on the Schaffner-Zeitz CSTR: an exothermic reaction whose concentration x1 is
+# not measured, only the temperature x2 (noise variance 1e-4). The EKF starts from the wrong guess (0, 0)
+# (the truth starts at (0.5, 0)) and has to find x1 from x2 alone. No controller: the input is held at -0.002.
+#   hilo run problems/cstr_ekf.yaml
+hilo: 1
+name: cstr_ekf
+description: The EKF estimates the unmeasured concentration of a CSTR from its noisy temperature.
+
+model:
+  dt: 0.1
+  states:
+    x1: {label: concentration (dimensionless)}
+    x2: {label: temperature (dimensionless)}
+  inputs:
+    u: {label: cooling}
+  parameters:
+    a1: {value: 0.2674}
+    a2: {value: 1.815}
+    b1: {value: 1.05e14}
+    b2: {value: 4.92e13}
+    g: {value: 1.5476}
+    E: {value: 34.2583}
+  equations: |
+    dx1/dt = -a1*x1 + b1*exp(-E/(1 + x2))*(1 - x1)
+    dx2/dt = -a2*x2 + b2*exp(-E/(1 + x2))*(1 - x1) + g*u
+  outputs:
+    y: {expr: x2, label: measured temperature}
+  x0: {x1: 0.5, x2: 0}
+  discretization: {method: rk4}
+
+estimator:
+  type: ekf
+  x0: {x1: 0, x2: 0}
+  P0: [0.25, 0.25]
+  Q: [1.0e-6, 1.0e-7]   # the filter's process noise: small, the plant has none
+  R: 1.0e-4
+
+simulation:
+  steps: 200
+  inputs: {u: -0.002}
+  noise: {measurement: {y: 0.01}, seed: 0}
