@@ -213,3 +213,93 @@ def test_a_gp_on_repeated_inputs_without_noise_is_a_run_failure_with_a_hint(tmp_
     assert "add a white kernel term" in r.output and not (tmp_path / "o").exists()
     (tmp_path / "s.yaml").write_text(text.replace("noise: 0", "noise: 1.0e-6"))
     assert cli("train", tmp_path / "s.yaml", "--out", tmp_path / "o").exit_code == 0
+
+
+def test_linearize_uses_the_trained_network_not_its_stand_in(spec, tmp_path, monkeypatch):
+    """hilo linearize (and codegen, hil) printed the Jacobian of the validate stand-in tanh(x): it trains (or
+    reuses results/<name>/) first. The same seed trains the same network, so A = -f'(0.5) of hilo train's."""
+    from hilo_cli.learning.ann import Network
+
+    monkeypatch.chdir(tmp_path)
+    _, _, _ = _train(spec, tmp_path / "o")
+    with np.load(tmp_path / "o" / "learning" / "f" / "weights.npz", allow_pickle=False) as z:
+        net = Network.from_arrays(dict(z), 1, 1, [8])
+    h = 1e-6
+    slope = (net.numpy(np.array([[0.5 + h]])) - net.numpy(np.array([[0.5 - h]])))[0, 0] / (2 * h)
+    r = CliRunner().invoke(app, ["linearize", str(spec), "--at", "x=0.5", "--at", "u=0"])
+    assert r.exit_code == 0, r.output
+    A = json.loads(r.stdout)["A"][0][0]
+    assert abs(A + slope) < 1e-6 and abs(A + (1 - np.tanh(0.5) ** 2)) > 1e-3
+
+
+def test_train_into_a_run_folder_keeps_the_run(spec, tmp_path):
+    assert cli("run", spec, "--out", tmp_path / "o", "--no-plots").exit_code == 0
+    run_csv = (tmp_path / "o" / "trajectory.csv").read_bytes()
+    run_summary = (tmp_path / "o" / "summary.json").read_bytes()
+    r = cli("train", spec, "--out", tmp_path / "o", "--no-plots", "--retrain")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "o" / "trajectory.csv").read_bytes() == run_csv
+    assert (tmp_path / "o" / "summary.json").read_bytes() == run_summary
+    assert json.loads((tmp_path / "o" / "learning" / "summary.json").read_text())["learned"]
+
+
+def test_a_seed_beyond_what_the_trainers_take_is_refused_at_its_key(spec, tmp_path):
+    for seed in (2 ** 64, 4294967296):
+        (tmp_path / "s.yaml").write_text(SPEC.replace("epochs: 40", f"epochs: 40\n    seed: {seed}"))
+        r = cli("validate", tmp_path / "s.yaml")
+        assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1, r.output
+        assert re.match(r"error: .*s\.yaml:\d+:\d+: learned\.f\.seed: input should be less than or equal", r.output)
+
+
+def test_generated_data_uses_the_plants_parameters_and_needs_two_rows(tmp_path):
+    text = SPEC.replace("dx/dt = -f(x) + u", "dx/dt = -a*x + u").replace(
+        "  states: {x: {}}", "  states: {x: {}}\n  parameters: {a: {value: 1}}").replace(
+        "    data: {file: d.csv}\n", "    generate: {steps: 50, excitation: {inputs: {u: [-1, 1]}}}\n").replace(
+        "inputs: [x]", "inputs: [x, u]").replace("outputs: [y]", "outputs: [dx_dt]").replace(
+        'yo: {expr: "f(x)"}', 'yo: {expr: "x"}').replace('ref: ["f(0.5)"]', "ref: [0.5]").replace(
+        '"f(x) <= 0.3"', '"x <= 0.3"').replace("simulation:\n", "simulation:\n  parameters: {a: 5}\n")
+    (tmp_path / "s.yaml").write_text(text)
+    r = cli("train", tmp_path / "s.yaml", "--out", tmp_path / "o", "--no-plots")
+    assert r.exit_code == 0, r.output
+    lines = (tmp_path / "o" / "learning" / "f" / "data.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+    col = {h: rows[:, i] for i, h in enumerate(head)}
+    assert np.allclose(col["dx_dt"], -5 * col["x"] + col["u"], atol=1e-12)  # a = 5, the plant's
+    (tmp_path / "s.yaml").write_text(text.replace("steps: 50,", "steps: 2, every: 5,"))
+    r = cli("validate", tmp_path / "s.yaml")
+    assert r.exit_code == 2 and "learned.f.generate.every: 2 steps, every 5th kept, leave 1 row" in r.output
+
+
+def test_non_finite_training_is_a_run_failure_and_writes_nothing(tmp_path):
+    write_data(tmp_path)
+    text = (tmp_path / "d.csv").read_text().splitlines()
+    big = [text[0]] + [",".join(c if i != 3 else repr(float(c) * 1e305) for i, c in enumerate(ln.split(",")))
+                       for ln in text[1:]]
+    (tmp_path / "d.csv").write_text("\n".join(big) + "\n")
+    (tmp_path / "s.yaml").write_text(SPEC.replace("    type: ann\n", "    type: gp\n    kernel: rbf\n").replace(
+        "    layers: [8]\n    epochs: 40\n", ""))
+    r = cli("train", tmp_path / "s.yaml", "--out", tmp_path / "o", "--no-plots")
+    assert r.exit_code == 1 and "cannot be used" in r.output and "Traceback" not in r.output, r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_artefact_that_unpacks_to_gigabytes_is_not_unpacked(spec, tmp_path):
+    import hashlib
+    import zipfile
+
+    out = tmp_path / "o"
+    _train(spec, out)
+    folder = out / "learning" / "f"
+    with np.load(folder / "weights.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["W0"] = np.zeros((8, 5_000_000))  # 320 MB of zeros, a few hundred kB compressed
+    with zipfile.ZipFile(folder / "weights.npz", "w", zipfile.ZIP_DEFLATED) as zf:
+        for k, a in arrays.items():
+            with zf.open(k + ".npy", "w") as f:
+                np.lib.format.write_array(f, a, allow_pickle=False)
+    card = json.loads((folder / "card.json").read_text())
+    card["weights_sha256"] = hashlib.sha256((folder / "weights.npz").read_bytes()).hexdigest()
+    (folder / "card.json").write_text(json.dumps(card))
+    text, _, _ = _train(spec, out)
+    assert "f: training (weights.npz cannot be read" in text and "declares more than" in text

@@ -27,13 +27,21 @@ def lmpc_problem(spec: Path, sets: list[str], command: str, allow_large: bool = 
     from hilo_cli.loop.limits import check_sizes
     from hilo_cli.loop.problem import check_problem, load_problem
 
-    problem = load_problem(spec, sets, allow_large)
+    problem = trained(load_problem(spec, sets, allow_large))
     if problem.spec.controller is None or problem.spec.controller.type != "lmpc":
         raise SpecError(f"{command} needs an lmpc controller", problem.smap.locate(("controller",)),
                         "controller", hint="write controller: {type: lmpc, ...}")
     check_sizes(problem, allow_large, codegen_sizes(problem))
     check_problem(problem)
     return problem
+
+
+def trained(problem):
+    """The problem with its learned components trained, or reused from results/<name>/ (where `hilo train` and
+    `hilo run` put them): what linearize, codegen and hil build on, never the stand-ins of validate."""
+    if not problem.spec.learned:
+        return problem
+    return with_learned(problem, Path("results") / problem.spec.name, quiet=False)
 
 
 def with_learned(problem, out_dir: Path, quiet: bool, retrain: bool = False):

@@ -28,12 +28,13 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
 
     import numpy as np
 
+    from hilo_cli.cli.common import trained
     from hilo_cli.loop.problem import load_problem
     from hilo_cli.model.linearization import equilibrium as find_eq
     from hilo_cli.model.linearization import linearize as lin
     from hilo_cli.model.linearization import zero_order_hold
 
-    m = load_problem(spec, set_ or [], allow_large).model
+    m = trained(load_problem(spec, set_ or [], allow_large)).model
     x, z, u = point(m, at or [])
     if equilibrium:
         try:

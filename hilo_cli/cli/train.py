@@ -24,9 +24,10 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
             plots: bool = typer.Option(True, "--plots/--no-plots", help="Write loss.png and parity.png.")) -> None:
     """Train the learned components of a spec.
 
-    Writes learning/<name>/ (weights.npz, card.json, data.csv when generated, loss.png, parity.png) into
-    results/<name>/ (or --out). A component whose data and settings are those of the artefact already there
-    is reused, not trained again; `hilo run` into the same folder reuses them too."""
+    Writes learning/<name>/ (weights.npz, card.json, data.csv when generated, loss.png, parity.png) and
+    learning/summary.json into results/<name>/ (or --out); the results of an earlier run there stay. A
+    component whose data and settings are those of the artefact already there is reused, not trained again;
+    `hilo run` into the same folder reuses them too."""
     from hilo_cli.loop.problem import load_problem
     from hilo_cli.output.folder import check_target, publish, staging
     from hilo_cli.output.learning import write_learning
@@ -39,9 +40,10 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     problem = with_learned(problem, out_dir, quiet, retrain)
     tmp = staging(out_dir)
     try:
+        _keep_earlier(out_dir, tmp)
         learned = write_learning(tmp, problem, problem.trained, plots)
         summary = {"spec": problem.spec.name, "spec_sha256": problem.sha256, "learned": learned}
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        (tmp / "learning" / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         publish(tmp, out_dir)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -49,3 +51,19 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     if not quiet:
         typer.echo(f"{problem.spec.name}: {len(learned)} component{'s' if len(learned) != 1 else ''} -> "
                    f"{out_dir / 'learning'}")
+
+
+def _keep_earlier(out_dir: Path, tmp: Path) -> None:
+    """The files of an earlier run in the folder (trajectory.csv, summary.json, plots/) go into the new one:
+    training replaces learning/ only."""
+    from hilo_cli.output.folder import MARKER
+
+    if not (out_dir / MARKER).is_file():
+        return
+    for item in out_dir.iterdir():
+        if item.name in ("learning", MARKER) or item.is_symlink():
+            continue
+        if item.is_dir():
+            shutil.copytree(item, tmp / item.name, symlinks=True)
+        else:
+            shutil.copy2(item, tmp / item.name)

@@ -56,6 +56,23 @@ def write(folder: Path, arrays: dict[str, np.ndarray], card: dict) -> None:
     (folder / CARD).write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
 
 
+def _check_sizes(data: bytes) -> None:
+    """Every member's size from the zip directory and its .npy header, before anything is decompressed: a
+    small archive can unpack to gigabytes."""
+    total = 0
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        for info in z.infolist():
+            with z.open(info) as member:
+                version = np.lib.format.read_magic(member)
+                read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+                    np.lib.format.read_array_header_2_0
+                shape, _, dtype = read_header(member)
+            total += int(np.prod(shape, dtype=np.float64)) * max(dtype.itemsize, 1)
+            if dtype.hasobject or total > MAX_ARTEFACT_BYTES:
+                raise ValueError(f"member '{info.filename[:40]}' declares more than the {MAX_ARTEFACT_BYTES} bytes "
+                                 "an artefact may hold, or objects")
+
+
 def read(folder: Path, expected: str) -> tuple[dict[str, np.ndarray] | None, dict | None, str]:
     """(arrays, card, '') of the artefact in ``folder`` when its fingerprint is ``expected`` and its weights
     are intact; else (None, None, why it is not used)."""
@@ -74,8 +91,9 @@ def read(folder: Path, expected: str) -> tuple[dict[str, np.ndarray] | None, dic
     if card.get("weights_sha256") != hashlib.sha256(data).hexdigest():
         return None, None, "weights.npz is not the file its card names (changed or corrupted)"
     try:
+        _check_sizes(data)
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-        return None, None, f"weights.npz cannot be read ({type(e).__name__})"
+        return None, None, f"weights.npz cannot be read ({type(e).__name__}: {str(e)[:100]})"
     return arrays, card, ""

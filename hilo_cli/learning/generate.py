@@ -62,8 +62,9 @@ def excitation(exc, ranges: np.ndarray, steps: int, dt: float, rng: np.random.Ge
     return (lo + hi) / 2 + (hi - lo) / 2 * np.sin(phase[:, None] + offsets[None, :])
 
 
-def _simulate(model: DynamicModel, x0: np.ndarray, U: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
-    plant = Plant(model)
+def _simulate(model: DynamicModel, x0: np.ndarray, U: np.ndarray, name: str,
+              p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    plant = Plant(model, p_values=p)
     X, x = [x0], x0
     if model.nz:
         plant.consistent_z(x, U[0], 0.0)
@@ -82,8 +83,11 @@ def _simulate(model: DynamicModel, x0: np.ndarray, U: np.ndarray, name: str) -> 
     return np.array(X), np.array(Z).reshape(len(Z), model.nz)
 
 
-def generate(gen, model: DynamicModel, name: str, smap: SourceMap, path: tuple) -> Dataset:
-    """The dataset of a `generate:` section (at ``path``) simulated with ``model``."""
+def generate(gen, model: DynamicModel, name: str, smap: SourceMap, path: tuple,
+             p_values: np.ndarray | None = None) -> Dataset:
+    """The dataset of a `generate:` section (at ``path``) simulated with ``model`` (and its parameters
+    ``p_values``: the plant's, where simulation.parameters changes them)."""
+    p = model.p_values if p_values is None else np.asarray(p_values, dtype=float)
     x0 = model.x0.copy()
     for s, v in gen.x0.items():
         if s not in model.states:
@@ -94,7 +98,7 @@ def generate(gen, model: DynamicModel, name: str, smap: SourceMap, path: tuple) 
     rng = np.random.default_rng(gen.seed)
     U = excitation(gen.excitation, input_ranges(gen.excitation, model, smap, path + ("excitation",)), gen.steps,
                    model.dt, rng)
-    X, Z = _simulate(model, x0, U, name)
+    X, Z = _simulate(model, x0, U, name, p)
     t = np.arange(gen.steps) * model.dt
     fn = model.function()
     cols: dict[str, np.ndarray] = {"t": t}
@@ -102,7 +106,7 @@ def generate(gen, model: DynamicModel, name: str, smap: SourceMap, path: tuple) 
     cols.update({u: U[:, i] for i, u in enumerate(model.inputs)})
     cols.update({a: Z[:-1, i] for i, a in enumerate(model.algebraic)})
     cols.update({f"{s}_next": X[1:, i] for i, s in enumerate(model.states)})
-    F = fn.map(gen.steps)(t, X[:-1].T, Z[:-1].T, U.T, np.tile(model.p_values, (gen.steps, 1)).T)
+    F = fn.map(gen.steps)(t, X[:-1].T, Z[:-1].T, U.T, np.tile(p, (gen.steps, 1)).T)
     f = np.array(F[0]).reshape(model.nx, gen.steps)
     h = np.array(F[2]).reshape(len(model.outputs), gen.steps)
     if model.time == "continuous":

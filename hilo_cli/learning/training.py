@@ -80,5 +80,11 @@ def train(name: str, comp, data: ComponentData, why: str,
                     log_marginal_likelihood={o: out.log_marginal_likelihood for o, out in zip(comp.outputs, outputs)})
     card.update(rmse=_rmse(check_Y, pred, comp.outputs), rmse_on="validation" if len(data.Xv) else "training",
                 versions=artefacts.versions())
+    bad = [k for k, a in arrays.items() if a.dtype.kind == "f" and not np.all(np.isfinite(a))]
+    if bad or not all(np.isfinite(v) for v in card["rmse"].values()):
+        what = f"'{bad[0]}' holds values that are not finite" if bad else "its error is not finite"
+        raise TrainingError(f"training '{name}' gave a component that cannot be used: {what} (data of magnitude "
+                            f"{np.nanmax(np.abs(data.Y)) if data.Y.size else 0:.3g}; scale the data or change "
+                            "the settings)")
     return Trained(name, comp.type, functions, arrays, card, reused=False, why=why, parity=(check_Y, pred),
                    generated=data.generated)

@@ -67,7 +67,7 @@ def generated_columns(model: DynamicModel) -> list[str]:
     cols = ["t", *model.states, *model.inputs, *model.algebraic, *(f"{s}_next" for s in model.states)]
     if model.time == "continuous":
         cols += [f"d{s}_dt" for s in model.states]
-    return cols + [o for o in model.outputs if o not in cols]
+    return cols + list(model.outputs)
 
 
 def source_model(problem, name: str, comp) -> DynamicModel:
@@ -100,6 +100,17 @@ def check_learned(problem) -> dict[str, Dataset]:
             ds = derive(Dataset(cols, f"the data generated for '{name}'"), comp.generate.columns, problem.smap,
                         path + ("generate", "columns"))
             rows = -(-comp.generate.steps // comp.generate.every)
+            names = [c for c in generated_columns(model)]
+            clash = sorted({c for c in names if names.count(c) > 1})
+            if clash:
+                where = path + ("generate",)
+                raise SpecError(f"the generated data would have two columns '{clash[0]}' (a state, input or "
+                                "output named like a generated column: <state>_next, d<state>_dt)",
+                                problem.smap.locate(where), dotted(where), hint="rename that variable")
+            if rows < 2:
+                where = path + ("generate", "every")
+                raise SpecError(f"{comp.generate.steps} steps, every {comp.generate.every}th kept, leave {rows} "
+                                "row; at least 2 are needed", problem.smap.locate(where), dotted(where))
         pick(ds, comp.inputs, problem.smap, path + ("inputs",))
         pick(ds, comp.outputs, problem.smap, path + ("outputs",))
         if comp.type == "gp" and rows > MAX_GP_POINTS:
@@ -117,7 +128,9 @@ def component_data(problem, name: str, comp) -> ComponentData:
     if comp.data is not None:
         ds, generated = problem.datasets[name], None
     else:
-        ds = generate(comp.generate, source_model(problem, name, comp), name, problem.smap, path + ("generate",))
+        model = source_model(problem, name, comp)
+        p = problem.plant_p if comp.generate.model == "plant" and problem.plant_p is not None else None
+        ds = generate(comp.generate, model, name, problem.smap, path + ("generate",), p)
         generated = ds.columns
     X, Y = pick(ds, comp.inputs, problem.smap, path + ("inputs",)), pick(ds, comp.outputs, problem.smap,
                                                                         path + ("outputs",))

@@ -104,8 +104,10 @@ def with_trained(problem: Problem, trained: dict) -> Problem:
 
 def check_problem(problem: Problem) -> None:
     """What `hilo validate` checks beyond loading: the controller as a run would set it up (nothing compiled),
-    the estimator and the plant's noise."""
-    check_controller(problem)
+    the estimator and the plant's noise. With learned components not trained yet, the controller's numeric
+    checks (a set point's equilibrium, a linearization) would compute with stand-ins: they run after training."""
+    if not (problem.model_uses_learned and not problem.trained):
+        check_controller(problem)
     from hilo_cli.loop.estimate import Sensors
     from hilo_cli.loop.inputs import input_schedule
 

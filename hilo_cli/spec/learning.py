@@ -15,6 +15,7 @@ LEARNED_TYPES = ("ann", "gp")
 MAX_LAYER_WIDTH = 4096
 MAX_GP_POINTS = 3000  # training points of one GP: its cost grows with their cube (fit) and square (evaluation)
 MAX_SAMPLES = 1_000_000  # rows of data one component is trained on
+MAX_SEED = 2 ** 32 - 1 - 50  # scikit-learn takes seeds below 2^32; a network's restarts add up to 50
 MAX_WEIGHTS = 1_000_000  # of one network: it becomes a CasADi expression with as many operations
 
 
@@ -62,7 +63,7 @@ class Generate(Strict):
     excitation: Excitation = Field(default_factory=Excitation, description="The inputs applied.")
     noise: dict[Name, float] = Field(default_factory=dict, description="Standard deviation of the Gaussian noise "
                                      "added to a column (a measurement), by column name. Default: none.")
-    seed: int = Field(0, ge=0, description="Seed of the excitation and the noise. Default: 0.")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of the excitation and the noise. Default: 0.")
     every: int = Field(1, ge=1, le=1_000_000, description="Keep every n-th sample for training (all are "
                                                           "simulated). Default: 1.")
     columns: dict[Name, str] = Field(default_factory=dict, description="Derived columns, as in data.columns. "
@@ -123,7 +124,8 @@ class Ann(_Component):
     scaling: Scaling = Field("standard", description="Scaling of inputs and outputs inside the component: "
                                                      "standard (zero mean, unit variance), minmax ([-1, 1]) or "
                                                      "none. Default: standard.")
-    seed: int = Field(0, ge=0, description="Seed of the initial weights, the split and the batches: the same "
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of the initial weights, the split and the batches: "
+                                                        "the same "
                                            "seed gives the same weights. Default: 0.")
     restarts: int = Field(0, ge=0, le=50, description="Train this many more times from seeds seed + 1, seed + 2, "
                                                       "... (other initial weights and batches, the same split) and "
@@ -164,7 +166,7 @@ class Gp(_Component):
     normalize: bool = Field(True, description="Standardize the outputs before fitting. Default: true.")
     restarts: int = Field(3, ge=0, le=50, description="Extra starts of the hyperparameter optimizer from random "
                                                       "points (seeded). Default: 3.")
-    seed: int = Field(0, ge=0, description="Seed of the restarts. Default: 0.")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of the restarts. Default: 0.")
 
 
 Learned = Annotated[Union[Ann, Gp], Field(discriminator="type")]
