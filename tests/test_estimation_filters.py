@@ -165,3 +165,73 @@ def test_bad_filter_settings_are_refused():
         EstimationSystem(problem_from_text(LINEAR).model, ["z"])
     with pytest.raises(ValueError, match="must be positive"):
         UnscentedKalmanFilter(system, np.zeros(3), np.eye(3), Q3, R2, alpha=1.0, kappa=-3.0)
+
+
+def test_particle_filter_mean_is_the_kalman_filters_within_its_standard_error():
+    """On a linear-Gaussian model the Kalman filter is the exact posterior. 10,000 particles from seed 0 give
+    its mean within 3 standard errors at every step, the standard error being the particle filter's own Monte
+    Carlo error, measured over 8 seeded runs (sqrt(P / N) underestimates it about 3x: resampling adds to the
+    variance of a SIR filter). The weights stay normalized; ESS is reported and resampling happens."""
+    from hilo_cli.estimation.particle import ParticleFilter
+
+    # noise levels at which the particles do not collapse at the first measurement (with P0 = 0.5 I and R =
+    # diag(1e-2, 4e-3) only 85 of 10,000 survive it, and the unmeasured x2 is lost: a real limit of the
+    # bootstrap filter, not a test of its arithmetic)
+    Qp, Rp = np.diag([1e-2, 2e-2, 1e-2]), np.diag([0.1, 0.05])
+    system = EstimationSystem(problem_from_text(LINEAR).model)
+    U = np.random.default_rng(4).normal(size=(40, 2))
+    X, Y = noisy_run(system, [0.3, -0.3, 0.2], U, Qp, Rp, 5)
+    x0, P0 = np.zeros(3), np.eye(3) * 0.1
+    kf = KalmanFilter(system, x0, P0, Qp, Rp, linearize_at=(np.zeros(3), np.zeros(2)))
+    K = []
+    for y, u in zip(Y, U):
+        kf.update(y, u)
+        K.append(kf.x.copy())
+        kf.predict(u)
+    runs, resampled = [], 0
+    for seed in range(8):
+        pf = ParticleFilter(system, x0, P0, Qp, Rp, particles=10_000, seed=seed)
+        means = []
+        for y, u in zip(Y, U):
+            pf.update(y, u)
+            assert abs(pf.w.sum() - 1.0) < 1e-12 and 1.0 <= pf.ess <= pf.n
+            resampled += pf.resampled
+            means.append(pf.x.copy())
+            pf.predict(u)
+        runs.append(means)
+    R, K = np.array(runs), np.array(K)
+    se = R.std(axis=0, ddof=1)
+    ratio = np.abs(R - K) / se
+    assert ratio[0].max() < 3.0 and np.median(ratio.max(axis=(1, 2))) < 3.0
+    assert resampled > 0
+
+
+@pytest.mark.parametrize("how", ["systematic", "stratified", "multinomial"])
+def test_resampling_draws_each_particle_as_often_as_its_weight(how):
+    from hilo_cli.estimation.particle import resample
+
+    w = np.array([0.5, 0.25, 0.125, 0.125, 0.0])
+    counts = np.zeros(5)
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        counts += np.bincount(resample(w, how, rng), minlength=5)
+    share = counts / counts.sum()
+    assert np.allclose(share, w, atol=0.01) and counts[-1] == 0
+    if how == "systematic":  # at most one away from n w_i, every time
+        idx = resample(w, how, rng)
+        assert np.all(np.abs(np.bincount(idx, minlength=5) - 5 * w) < 1 + 1e-12)
+
+
+def test_particles_the_model_blows_up_are_dropped_and_losing_all_is_an_error():
+    """A particle whose step is not finite gets weight 0 (it was NaN and made every weight NaN); when none is
+    left the filter says so (exit 1 in a run), not a NaN estimate."""
+    from hilo_cli.estimation.particle import ParticleFilter, ParticlesLost
+
+    system = EstimationSystem(problem_from_text(LINEAR).model)
+    pf = ParticleFilter(system, np.zeros(3), np.eye(3), Q3, R2, particles=100, seed=0, threshold=0.0)
+    pf.X[:10] = np.inf
+    pf.update([0.0, 0.0], [0.0, 0.0])
+    assert np.all(np.isfinite(pf.x)) and np.all(pf.w[:10] == 0) and abs(pf.w.sum() - 1) < 1e-12
+    pf.X[:] = np.nan
+    with pytest.raises(ParticlesLost, match="every particle"):
+        pf.update([0.0, 0.0], [0.0, 0.0])

@@ -117,7 +117,8 @@ BAD = [
     (("Q: [1.0e-6, 1.0e-7]", "Q: [1.0e-6, 1.0e-7, 1.0]"), "estimator.Q: a diagonal weight over 2 variables needs 2"),
     (("R: 1.0e-4", "R: [[1, 0], [0, 1]]"), "estimator.R: the weight must be 1x1, got 2x2"),
     (("type: ekf", "type: ekf\n  measurements: [z]"), "estimator.measurements.z: 'z' is not an output of the model"),
-    (("type: ekf", "type: pf"), "estimator.type: unknown estimator type 'pf'; expected one of kf, ekf, ukf"),
+    (("type: ekf", "type: mhe"), "estimator.type: unknown estimator type 'mhe'; expected one of kf, ekf, ukf, pf"),
+    (("type: ekf", "type: pf\n  particles: 1"), "estimator.particles: input should be greater than or equal to 2"),
     (("x0: {x1: 0, x2: 0}", "x0: {x1: 0, x3: 0}"), "estimator.x0.x3: 'x3' is not a state of the model"),
     (("measurement: {y: 0.01}", "measurement: {w: 0.01}"), "simulation.noise.measurement.w: 'w' is not a measured"),
     (('inputs: {u: "-0.002 + 0.01*sin(t)"}', 'inputs: {v: "1"}'), "simulation.inputs.v: 'v' is not an input"),
@@ -152,3 +153,22 @@ def test_the_shipped_cstr_estimators_find_the_unmeasured_concentration(tmp_path,
     assert len(late) and late[-1] < 30 and e[-1] < 0.005
     s = json.loads((tmp_path / "o" / "summary.json").read_text())["estimation"]
     assert s["inside_3_sigma"]["x1"] >= 0.98 and s["inside_3_sigma"]["x2"] >= 0.98
+
+
+def test_the_shipped_cstr_particle_filter(tmp_path):
+    """problems/cstr_pf.yaml (HILO-MPC's settings: 50 particles, Q diag(1e-4, 1e-7), guess (0.4, 0.1)): the
+    concentration's error against the plant ends below 0.01 and stays below 0.05 over the second half; the
+    effective sample size is in trajectory.csv; the same seed gives the same file."""
+    from helpers import PROBLEMS
+
+    files = []
+    for name in ("a", "b"):
+        r = cli("run", PROBLEMS / "cstr_pf.yaml", "--out", tmp_path / name, "--no-plots")
+        assert r.exit_code == 0, r.output
+        files.append((tmp_path / name / "trajectory.csv").read_bytes())
+    assert files[0] == files[1]
+    tr = table(tmp_path / "a" / "trajectory.csv")
+    e = np.abs(tr["est_x1"][:-1] - tr["x1"][:-1])
+    assert e[-1] < 0.01 and e[100:].max() < 0.05
+    ess = tr["pf_ess"][:-1]
+    assert np.all((ess >= 1) & (ess <= 50)) and ess.min() < 25  # it resamples (below half of 50)

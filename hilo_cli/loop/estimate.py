@@ -53,8 +53,13 @@ def build_estimator(problem):
     for name, v in est.x0.items():
         x0[m.states.index(name)] = v
     P0 = _covariance(est.P0, m.nx, "P0", problem, True)
-    Q = _covariance(est.Q, m.nx, "Q", problem, False)
+    Q = _covariance(est.Q, m.nx, "Q", problem, est.type == "pf")  # the particles draw their noise from it
     R = _covariance(est.R, system.ny, "R", problem, True)
+    if est.type == "pf":
+        from hilo_cli.estimation.particle import ParticleFilter
+
+        return ParticleFilter(system, x0, P0, Q, R, particles=est.particles, resampling=est.resampling,
+                              threshold=est.threshold, roughening=est.roughening, seed=est.seed)
     if est.type == "ukf":
         try:
             return UnscentedKalmanFilter(system, x0, P0, Q, R, alpha=est.alpha, beta=est.beta, kappa=est.kappa)
@@ -126,6 +131,8 @@ class Sensors:
             std = np.sqrt(np.maximum(np.diag(self.est.P), 0.0))
             cols.update({f"est_{s}": v for s, v in zip(self.states, seen)})
             cols.update({f"std_{s}": v for s, v in zip(self.states, std)})
+            if hasattr(self.est, "ess"):  # a particle filter: its effective sample size, before resampling
+                cols["pf_ess"] = self.est.ess
         for key, val in cols.items():
             trace.extra.setdefault(key, [np.nan] * k).append(float(val))
         return seen

@@ -9,7 +9,8 @@ from pydantic import Field
 
 from hilo_cli.spec.base import Matrix, Name, Strict
 
-ESTIMATOR_TYPES = ("kf", "ekf", "ukf")
+ESTIMATOR_TYPES = ("kf", "ekf", "ukf", "pf")
+MAX_PARTICLES = 1_000_000
 
 
 class Noise(Strict):
@@ -59,4 +60,22 @@ class Ukf(_Kalman):
     kappa: float = Field(0.0, ge=-100, le=100, description="Secondary scaling. Default: 0.")
 
 
-Estimator = Annotated[Union[Kf, Ekf, Ukf], Field(discriminator="type")]
+class Pf(_Kalman):
+    """The particle filter (sequential importance resampling): particles through the model's step with process
+    noise drawn from Q, weighted by the measurement's likelihood under R, resampled when the effective sample
+    size falls below threshold * particles."""
+
+    type: Literal["pf"] = Field(description="pf: the particle filter.")
+    particles: int = Field(1000, ge=2, le=MAX_PARTICLES, description="Number of particles. Default: 1000.")
+    resampling: Literal["systematic", "stratified", "multinomial"] = Field("systematic", description="How "
+                                                                          "particles are drawn again. Default: "
+                                                                          "systematic.")
+    threshold: float = Field(0.5, ge=0, le=1, description="Resample when the effective sample size is below "
+                                                          "this share of the particles (1: every step). Default: "
+                                                          "0.5.")
+    roughening: float = Field(0.0, ge=0, le=10, description="Jitter after resampling, in units of each state's "
+                                                            "spread times particles^(-1/n). Default: 0 (none).")
+    seed: int = Field(0, ge=0, le=2 ** 32 - 1, description="Seed of the particles' draws. Default: 0.")
+
+
+Estimator = Annotated[Union[Kf, Ekf, Ukf, Pf], Field(discriminator="type")]

@@ -66,8 +66,8 @@ class Spec(Strict):
     controller: Controller | None = Field(None, description="The controller, chosen by its type: nmpc, lmpc, "
                                                             "lqr or pid. Default: none (open-loop simulation "
                                                             "with zero inputs).")
-    estimator: Estimator | None = Field(None, description="A state estimator, chosen by its type: kf, ekf or "
-                                        "ukf. The controller then gets its estimate from the noisy measurements "
+    estimator: Estimator | None = Field(None, description="A state estimator, chosen by its type: kf, ekf, ukf "
+                                        "or pf. The controller then gets its estimate from the noisy measurements "
                                         "instead of the true state. Default: none.")
     learned: dict[Name, Learned] = Field(default_factory=dict, description="Learned components by name, each "
                                          "called by that name in equations, outputs, costs, constraints and "
