@@ -303,3 +303,12 @@ def test_an_artefact_that_unpacks_to_gigabytes_is_not_unpacked(spec, tmp_path):
     (folder / "card.json").write_text(json.dumps(card))
     text, _, _ = _train(spec, out)
     assert "f: training (weights.npz cannot be read" in text and "declares more than" in text
+
+
+def test_a_data_file_naming_a_column_twice_is_refused(tmp_path):
+    """The last of two columns 'x' was silently the one trained on."""
+    (tmp_path / "d.csv").write_text("# a comment line\nt,x,x,y\n0,1,2,3\n0.1,1,2,3\n0.2,1,2,3\n")
+    (tmp_path / "s.yaml").write_text(SPEC)
+    r = cli("validate", tmp_path / "s.yaml")
+    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1, r.output
+    assert "learned.f.data.file: d.csv: line 2: the header names the column 'x' twice" in r.output

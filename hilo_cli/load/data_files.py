@@ -100,6 +100,9 @@ def _read_csv(full: Path) -> Table:
         [float(c) for c in first]
     except ValueError:
         columns = [c.strip() for c in first]
+        twice = sorted({c for c in columns if columns.count(c) > 1})
+        if twice:  # the columns are looked up by name: the second would hide the first
+            raise _Bad(f"line {rows[0][0]}: the header names the column '{twice[0][:60]}' twice")
         rows = rows[1:]
     widths = {len(r) for _, r in rows}
     if columns is not None and widths - {len(columns)}:
