@@ -7,6 +7,7 @@ symmetric and positive semidefinite where P - KHP would not."""
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from hilo_cli.estimation.system import EstimationSystem
@@ -23,9 +24,25 @@ def _checked_cov(M, n: int, name: str) -> np.ndarray:
     return M
 
 
+class _Buffered:
+    """A CasADi function called through its buffer interface: arguments and results live in numpy arrays set
+    once, so a call costs microseconds, not the tens of a call with conversions."""
+
+    def __init__(self, fn: ca.Function):
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._fn = fn
+        self._buf, self.trigger = fn.buffer()
+        for i, a in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self._buf.set_res(i, memoryview(r))
+
+
 class KalmanFilter:
     """The extended Kalman filter; ``linearize_at = (x, u)`` makes it the linear filter of the model linearized
-    there once (exact for a linear model, whatever the point)."""
+    there once (exact for a linear model, whatever the point). Each of update and predict is one CasADi
+    function of (x, P, ...), called through buffers."""
 
     def __init__(self, system: EstimationSystem, x0, P0, Q, R, p=None, linearize_at=None):
         self.sys = s = system
@@ -35,40 +52,41 @@ class KalmanFilter:
         self.p = s.model.p_values if p is None else np.asarray(p, dtype=float)
         self.K = np.zeros((s.nx, s.ny))
         self.innovation, self.S = np.zeros(s.ny), self.R.copy()
-        self._lin = None
-        if linearize_at is not None:
+        x, u = ca.SX.sym("x", s.nx), ca.SX.sym("u", s.nu)
+        pp, t = ca.SX.sym("p", s.model.np_), ca.SX.sym("t")
+        P, y = ca.SX.sym("P", s.nx, s.nx), ca.SX.sym("y", s.ny)
+        if linearize_at is None:
+            yhat, H = s.h(x, u, pp, t), s.H(x, u, pp, t)
+            xn, A = s.f(x, u, pp, t), s.A(x, u, pp, t)
+        else:  # constants of the linearization about (xl, ul), at the model's parameters
             xl, ul = (np.asarray(v, dtype=float).ravel() for v in linearize_at)
-            args = (xl, ul, self.p, 0.0)
-            self._lin = {"x": xl, "u": ul, "f": np.array(s.f(*args)).ravel(), "A": np.array(s.A(*args)),
-                         "B": np.array(s.B(*args)), "h": np.array(s.h(*args)).ravel(), "H": np.array(s.H(*args)),
-                         "D": np.array(s.D(*args))}
-
-    def _h(self, x, u, t):
-        if self._lin is None:
-            args = (x, u, self.p, t)
-            return np.array(self.sys.h(*args)).ravel(), np.array(self.sys.H(*args))
-        L = self._lin
-        return L["h"] + L["H"] @ (x - L["x"]) + L["D"] @ (u - L["u"]), L["H"]
-
-    def _f(self, x, u, t):
-        if self._lin is None:
-            args = (x, u, self.p, t)
-            return np.array(self.sys.f(*args)).ravel(), np.array(self.sys.A(*args))
-        L = self._lin
-        return L["f"] + L["A"] @ (x - L["x"]) + L["B"] @ (u - L["u"]), L["A"]
+            at = (xl, ul, self.p, 0.0)
+            H, A = ca.DM(s.H(*at)), ca.DM(s.A(*at))
+            yhat = s.h(*at) + H @ (x - xl) + ca.DM(s.D(*at)) @ (u - ul)
+            xn = s.f(*at) + A @ (x - xl) + ca.DM(s.B(*at)) @ (u - ul)
+        R_, Q_ = ca.DM(self.R), ca.DM(self.Q)
+        S = H @ P @ H.T + R_
+        K = ca.solve(S, H @ P).T  # P H' S^-1, S symmetric
+        e = y - yhat
+        I_KH = ca.DM.eye(s.nx) - K @ H
+        self._update = _Buffered(ca.Function("kf_update", [x, P, y, u, pp, t],
+                                             [x + K @ e, I_KH @ P @ I_KH.T + K @ R_ @ K.T, K, S, e]))
+        self._predict = _Buffered(ca.Function("kf_predict", [x, P, u, pp, t], [xn, A @ P @ A.T + Q_]))
+        self._update.args[4][:] = self._predict.args[3][:] = self.p
 
     def update(self, y, u, t: float = 0.0) -> None:
         """The measurement y at t (u: the input held then, for outputs that depend on it)."""
-        yhat, H = self._h(self.x, np.asarray(u, dtype=float), t)
-        PHt = self.P @ H.T
-        self.S = H @ PHt + self.R
-        self.K = PHt @ np.linalg.inv(self.S)
-        self.innovation = np.asarray(y, dtype=float).ravel() - yhat
-        self.x = self.x + self.K @ self.innovation
-        I_KH = np.eye(self.sys.nx) - self.K @ H
-        self.P = I_KH @ self.P @ I_KH.T + self.K @ self.R @ self.K.T
+        b, n, m = self._update, self.sys.nx, self.sys.ny
+        b.args[0][:], b.args[1][:] = self.x, self.P.ravel(order="F")
+        b.args[2][:], b.args[3][:], b.args[5][:] = np.asarray(y, dtype=float).ravel(), u, t
+        b.trigger()
+        self.x, self.P = b.res[0].copy(), b.res[1].reshape((n, n), order="F").copy()
+        self.K, self.S = b.res[2].reshape((n, m), order="F").copy(), b.res[3].reshape((m, m), order="F").copy()
+        self.innovation = b.res[4].copy()
 
     def predict(self, u, t: float = 0.0) -> None:
         """From t to t + dt with the input u held."""
-        self.x, A = self._f(self.x, np.asarray(u, dtype=float), t)
-        self.P = A @ self.P @ A.T + self.Q
+        b, n = self._predict, self.sys.nx
+        b.args[0][:], b.args[1][:], b.args[2][:], b.args[4][:] = self.x, self.P.ravel(order="F"), u, t
+        b.trigger()
+        self.x, self.P = b.res[0].copy(), b.res[1].reshape((n, n), order="F").copy()
