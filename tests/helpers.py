@@ -192,3 +192,23 @@ def fgm_reference(qp, x0, outer, inner):
         U = prev
         y = multipliers(U)
     return U
+
+
+# HILO-MPC's CSTR of its estimator examples (Schaffner-Zeitz constants as in the estimation issue); the
+# temperature-like state x2 is measured
+CSTR = """hilo: 1
+name: cstr
+model:
+  dt: 0.1
+  states: {x1: {}, x2: {}}
+  inputs: {u: {}}
+  parameters: {a1: {value: 0.2674}, a2: {value: 1.815}, b1: {value: 1.05e14}, b2: {value: 4.92e13},
+               g: {value: 1.5476}, E: {value: 34.2583}}
+  equations: |
+    dx1/dt = -a1*x1 + b1*exp(-E/(1 + x2))*(1 - x1)
+    dx2/dt = -a2*x2 + b2*exp(-E/(1 + x2))*(1 - x1) + g*u
+  outputs:
+    y: {expr: x2}
+  x0: {x1: 0.5, x2: 0}
+  discretization: {method: rk4}
+"""

@@ -11,24 +11,11 @@ from typer.testing import CliRunner
 
 from hilo_cli.cli.app import app
 
+from helpers import CSTR
+
 filterpy_kalman = pytest.importorskip("filterpy.kalman")
 
-SPEC = """hilo: 1
-name: cstr_ekf
-model:
-  dt: 0.1
-  states: {x1: {}, x2: {}}
-  inputs: {u: {}}
-  parameters: {a1: {value: 0.2674}, a2: {value: 1.815}, b1: {value: 1.05e14}, b2: {value: 4.92e13},
-               g: {value: 1.5476}, E: {value: 34.2583}}
-  equations: |
-    dx1/dt = -a1*x1 + b1*exp(-E/(1 + x2))*(1 - x1)
-    dx2/dt = -a2*x2 + b2*exp(-E/(1 + x2))*(1 - x1) + g*u
-  outputs:
-    y: {expr: x2}
-  x0: {x1: 0.5, x2: 0}
-  discretization: {method: rk4}
-estimator:
+SPEC = CSTR.replace("name: cstr", "name: cstr_ekf") + """estimator:
   type: ekf
   x0: {x1: 0, x2: 0}
   P0: [0.25, 0.25]

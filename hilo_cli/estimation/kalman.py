@@ -31,12 +31,23 @@ class _Buffered:
     def __init__(self, fn: ca.Function):
         self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        self._shapes = [fn.size_out(i) for i in range(fn.n_out())]
         self._fn = fn
-        self._buf, self.trigger = fn.buffer()
+        self._buf, self._trigger = fn.buffer()
         for i, a in enumerate(self.args):
             self._buf.set_arg(i, memoryview(a))
         for i, r in enumerate(self.res):
             self._buf.set_res(i, memoryview(r))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        """Writes the arguments given (None keeps the one set before), calls, and returns copies of the results
+        in their shapes (column vectors flattened)."""
+        for a, v in zip(self.args, args):
+            if v is not None:
+                a[:] = np.ravel(v, order="F")
+        self._trigger()
+        return [r.copy() if shape[1] == 1 else r.reshape(shape, order="F").copy()
+                for r, shape in zip(self.res, self._shapes)]
 
 
 class KalmanFilter:
@@ -76,17 +87,9 @@ class KalmanFilter:
 
     def update(self, y, u, t: float = 0.0) -> None:
         """The measurement y at t (u: the input held then, for outputs that depend on it)."""
-        b, n, m = self._update, self.sys.nx, self.sys.ny
-        b.args[0][:], b.args[1][:] = self.x, self.P.ravel(order="F")
-        b.args[2][:], b.args[3][:], b.args[5][:] = np.asarray(y, dtype=float).ravel(), u, t
-        b.trigger()
-        self.x, self.P = b.res[0].copy(), b.res[1].reshape((n, n), order="F").copy()
-        self.K, self.S = b.res[2].reshape((n, m), order="F").copy(), b.res[3].reshape((m, m), order="F").copy()
-        self.innovation = b.res[4].copy()
+        self.x, self.P, K, S, self.innovation = self._update(self.x, self.P, y, u, None, t)
+        self.K, self.S = K.reshape(self.sys.nx, self.sys.ny), S.reshape(self.sys.ny, self.sys.ny)
 
     def predict(self, u, t: float = 0.0) -> None:
         """From t to t + dt with the input u held."""
-        b, n = self._predict, self.sys.nx
-        b.args[0][:], b.args[1][:], b.args[2][:], b.args[4][:] = self.x, self.P.ravel(order="F"), u, t
-        b.trigger()
-        self.x, self.P = b.res[0].copy(), b.res[1].reshape((n, n), order="F").copy()
+        self.x, self.P = self._predict(self.x, self.P, u, None, t)

@@ -1,7 +1,7 @@
 """The unscented Kalman filter with van der Merwe's scaled sigma points (alpha, beta, kappa; Julier's
 unscaled points are alpha = 1, beta = 0). The update and the prediction are each one CasADi function (the
 Cholesky factor, the points, their images through the outputs or the step, the unscented transform), called
-through buffers: about 9 microseconds a step on the CSTR. After the prediction the points are drawn again
+through buffers: about 13 microseconds a step on the CSTR. After the prediction the points are drawn again
 from the predicted mean and covariance, as filterpy 2 does, and those pass through the outputs."""
 
 from __future__ import annotations
@@ -78,17 +78,8 @@ class UnscentedKalmanFilter:
 
     def update(self, y, u, t: float = 0.0) -> None:
         """The measurement y at t, through the current sigma points (drawn at the last prediction)."""
-        b, n, m = self._update, self.sys.nx, self.sys.ny
-        b.args[0][:], b.args[1][:], b.args[2][:] = self.x, self.P.ravel(order="F"), self.sigmas.ravel(order="F")
-        b.args[3][:], b.args[4][:], b.args[6][:] = np.asarray(y, dtype=float).ravel(), u, t
-        b.trigger()
-        self.x, self.P = b.res[0].copy(), b.res[1].reshape((n, n), order="F").copy()
-        self.K, self.S = b.res[2].reshape((n, m), order="F").copy(), b.res[3].reshape((m, m), order="F").copy()
-        self.innovation = b.res[4].copy()
+        self.x, self.P, K, S, self.innovation = self._update(self.x, self.P, self.sigmas, y, u, None, t)
+        self.K, self.S = K.reshape(self.sys.nx, self.sys.ny), S.reshape(self.sys.ny, self.sys.ny)
 
     def predict(self, u, t: float = 0.0) -> None:
-        b, n = self._predict, self.sys.nx
-        b.args[0][:], b.args[1][:], b.args[2][:], b.args[4][:] = self.x, self.P.ravel(order="F"), u, t
-        b.trigger()
-        self.x, self.P = b.res[0].copy(), b.res[1].reshape((n, n), order="F").copy()
-        self.sigmas = b.res[2].reshape((2 * n + 1, n), order="F").copy()
+        self.x, self.P, self.sigmas = self._predict(self.x, self.P, u, None, t)

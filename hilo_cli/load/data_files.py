@@ -142,6 +142,8 @@ def _read_npz(full: Path, ref: DataRef) -> Table:
         _check_npz_sizes(full)
         with np.load(full, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
+    # zipfile raises NotImplementedError for a compression method it does not support (lzma-in-zip variants,
+    # deflate64): a file hilo cannot read, reported like any other unreadable archive
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError) as e:
         raise _Bad(f"not a readable NPZ file ({str(e)[:200]})") from None
     if not arrays:

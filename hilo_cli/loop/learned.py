@@ -100,7 +100,7 @@ def check_learned(problem) -> dict[str, Dataset]:
             ds = derive(Dataset(cols, f"the data generated for '{name}'"), comp.generate.columns, problem.smap,
                         path + ("generate", "columns"))
             rows = -(-comp.generate.steps // comp.generate.every)
-            names = [c for c in generated_columns(model)]
+            names = generated_columns(model)
             clash = sorted({c for c in names if names.count(c) > 1})
             if clash:
                 where = path + ("generate",)

@@ -24,7 +24,7 @@ class Noise(Strict):
     seed: int = Field(0, ge=0, description="Seed of both: the same seed gives the same run. Default: 0.")
 
 
-class _Kalman(Strict):
+class _Estimator(Strict):  # what every estimator takes
     measurements: list[Name] | None = Field(None, description="The outputs the sensors give, by name. Default: "
                                             "every output of the model.")
     x0: dict[Name, float] = Field(default_factory=dict, description="The initial guess of the state, where it "
@@ -37,20 +37,20 @@ class _Kalman(Strict):
                                         "1e-4.")
 
 
-class Kf(_Kalman):
+class Kf(_Estimator):
     """The linear Kalman filter: the model linearized once about x0 and the inputs at rest (exact for a
     linear model)."""
 
     type: Literal["kf"] = Field(description="kf: the linear Kalman filter.")
 
 
-class Ekf(_Kalman):
+class Ekf(_Estimator):
     """The extended Kalman filter: the model linearized about each estimate (Jacobians from CasADi)."""
 
     type: Literal["ekf"] = Field(description="ekf: the extended Kalman filter.")
 
 
-class Ukf(_Kalman):
+class Ukf(_Estimator):
     """The unscented Kalman filter with van der Merwe's scaled sigma points."""
 
     type: Literal["ukf"] = Field(description="ukf: the unscented Kalman filter.")
@@ -60,7 +60,7 @@ class Ukf(_Kalman):
     kappa: float = Field(0.0, ge=-100, le=100, description="Secondary scaling. Default: 0.")
 
 
-class Pf(_Kalman):
+class Pf(_Estimator):
     """The particle filter (sequential importance resampling): particles through the model's step with process
     noise drawn from Q, weighted by the measurement's likelihood under R, resampled when the effective sample
     size falls below threshold * particles."""
