@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PKG = ROOT / "hilo_cli"
 
 # package -> the packages it may import (its own modules always); "core" is hilo_cli/__init__.py and errors.py
-LAYERS = ["core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control", "loop",
+LAYERS = ["core", "load", "spec", "lang", "model", "learning", "ocp", "embedded", "control", "estimation", "loop",
           "output", "hil", "cli"]
 ALLOWED = {
     "core": set(),
@@ -24,9 +24,10 @@ ALLOWED = {
     "model": {"core", "load", "spec", "lang"},
     "learning": {"core", "load", "spec", "lang", "model"},
     "ocp": {"core", "load", "spec", "lang", "model"},
-    "estimation": {"core", "load", "spec", "lang", "model", "ocp"},
     "embedded": {"core", "templates"},
     "control": {"core", "load", "spec", "lang", "model", "ocp", "embedded"},
+    # moving horizon estimation solves its window with control's NLP plumbing (options, the compiled step)
+    "estimation": {"core", "load", "spec", "lang", "model", "ocp", "embedded", "control"},
     "loop": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "control"},
     "output": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "control", "loop"},
     "hil": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control", "loop",

@@ -21,7 +21,7 @@ import warnings
 
 import typer
 
-from hilo_cli.cli import codegen, hil, linearize, run, schema, train, validate
+from hilo_cli.cli import codegen, estimate, hil, linearize, run, schema, train, validate
 from hilo_cli.cli.common import report
 from hilo_cli.errors import (
     EXIT_INTERNAL_ERROR,
@@ -82,7 +82,7 @@ def guarded(command):
     return run_command
 
 
-for module in (validate, train, run, linearize, codegen, hil):
+for module in (validate, train, run, estimate, linearize, codegen, hil):
     app.command(module.NAME)(guarded(module.command))
 app.command("schema")(guarded(schema.schema_command))
 app.command("docs")(guarded(schema.docs_command))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from hilo_cli.estimation.buffered import Buffered as _Buffered
 from hilo_cli.estimation.system import EstimationSystem
 
 
@@ -22,32 +23,6 @@ def _checked_cov(M, n: int, name: str) -> np.ndarray:
     if not np.allclose(M, M.T, rtol=0, atol=1e-12 * max(1.0, np.abs(M).max())):
         raise ValueError(f"{name} is not symmetric")
     return M
-
-
-class _Buffered:
-    """A CasADi function called through its buffer interface: arguments and results live in numpy arrays set
-    once, so a call costs microseconds, not the tens of a call with conversions."""
-
-    def __init__(self, fn: ca.Function):
-        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        self._shapes = [fn.size_out(i) for i in range(fn.n_out())]
-        self._fn = fn
-        self._buf, self._trigger = fn.buffer()
-        for i, a in enumerate(self.args):
-            self._buf.set_arg(i, memoryview(a))
-        for i, r in enumerate(self.res):
-            self._buf.set_res(i, memoryview(r))
-
-    def __call__(self, *args) -> list[np.ndarray]:
-        """Writes the arguments given (None keeps the one set before), calls, and returns copies of the results
-        in their shapes (column vectors flattened)."""
-        for a, v in zip(self.args, args):
-            if v is not None:
-                a[:] = np.ravel(v, order="F")
-        self._trigger()
-        return [r.copy() if shape[1] == 1 else r.reshape(shape, order="F").copy()
-                for r, shape in zip(self.res, self._shapes)]
 
 
 class KalmanFilter:
@@ -87,9 +62,11 @@ class KalmanFilter:
 
     def update(self, y, u, t: float = 0.0) -> None:
         """The measurement y at t (u: the input held then, for outputs that depend on it)."""
-        self.x, self.P, K, S, self.innovation = self._update(self.x, self.P, y, u, None, t)
+        self.x, P, K, S, self.innovation = self._update(self.x, self.P, y, u, None, t)
+        self.P = P.reshape(self.sys.nx, self.sys.nx)
         self.K, self.S = K.reshape(self.sys.nx, self.sys.ny), S.reshape(self.sys.ny, self.sys.ny)
 
     def predict(self, u, t: float = 0.0) -> None:
         """From t to t + dt with the input u held."""
-        self.x, self.P = self._predict(self.x, self.P, u, None, t)
+        self.x, P = self._predict(self.x, self.P, u, None, t)
+        self.P = P.reshape(self.sys.nx, self.sys.nx)

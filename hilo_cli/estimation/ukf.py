@@ -10,7 +10,8 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import cholesky
 
-from hilo_cli.estimation.kalman import _Buffered, _checked_cov
+from hilo_cli.estimation.buffered import Buffered as _Buffered
+from hilo_cli.estimation.kalman import _checked_cov
 from hilo_cli.estimation.system import EstimationSystem
 
 
@@ -78,8 +79,10 @@ class UnscentedKalmanFilter:
 
     def update(self, y, u, t: float = 0.0) -> None:
         """The measurement y at t, through the current sigma points (drawn at the last prediction)."""
-        self.x, self.P, K, S, self.innovation = self._update(self.x, self.P, self.sigmas, y, u, None, t)
+        self.x, P, K, S, self.innovation = self._update(self.x, self.P, self.sigmas, y, u, None, t)
+        self.P = P.reshape(self.sys.nx, self.sys.nx)
         self.K, self.S = K.reshape(self.sys.nx, self.sys.ny), S.reshape(self.sys.ny, self.sys.ny)
 
     def predict(self, u, t: float = 0.0) -> None:
-        self.x, self.P, self.sigmas = self._predict(self.x, self.P, u, None, t)
+        self.x, P, sigmas = self._predict(self.x, self.P, u, None, t)
+        self.P, self.sigmas = P.reshape(self.sys.nx, self.sys.nx), sigmas.reshape(self.sigmas.shape)

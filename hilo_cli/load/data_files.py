@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hilo_cli.errors import SpecError, dotted
+from hilo_cli.errors import Location, SpecError, dotted
 from hilo_cli.load.source_map import SourceMap
 
 MAX_ROWS = 100_000
@@ -43,50 +43,65 @@ class Table:
 
     columns: list[str] | None
     values: np.ndarray
+    lines: tuple[int, ...] | None = None  # CSV: the file's line of each row of values
+    header: int | None = None  # CSV: the line of the header row
 
 
 def resolve(name: str, base_dir: Path, smap: SourceMap, path: tuple) -> Path:
     """The file ``name`` relative to the spec's folder ``base_dir``; it must exist and stay inside the folder."""
     loc, where = smap.locate(path), dotted(path)
-    p = Path(name)
-    if p.is_absolute():
+    if Path(name).is_absolute():
         raise SpecError(f"'{name}' is an absolute path; data paths are relative to the spec's folder", loc, where,
                         hint="put the file next to the spec (or in a folder below it)")
+    return _inside(base_dir / name, base_dir, name, loc, where, "paths are relative to the spec file",
+                   "a spec may only read files in its own folder and below")
+
+
+def _inside(candidate: Path, base_dir: Path, name: str, loc: Location, where: str | None, relative: str,
+            outside: str) -> Path:
+    """``candidate`` with its links followed, refused unless it is a file inside ``base_dir``."""
     try:
         root = base_dir.resolve()
-        full = (root / p).resolve()
+        full = candidate.resolve()
     except (OSError, RuntimeError, ValueError) as e:  # a loop of symbolic links, a NUL byte, a name too long
         raise SpecError(f"'{name[:80]}' is no usable path ({e})", loc, where) from None
     try:
         full.relative_to(root)
     except ValueError:
-        raise SpecError(f"'{name}' points outside the spec's folder", loc, where,
-                        hint="a spec may only read files in its own folder and below") from None
+        raise SpecError(f"'{name}' points outside the spec's folder", loc, where, hint=outside) from None
     try:
         found = full.is_file()
     except OSError as e:  # a name too long for the system
         raise SpecError(f"'{name[:80]}' is no usable path ({e.strerror})", loc, where) from None
     if not found:
         raise SpecError(f"data file '{name}' not found (looked for {full})", loc, where,
-                        hint="check the name; paths are relative to the spec file")
+                        hint=f"check the name; {relative}")
     return full
 
 
 class _Bad(Exception):
-    """A problem inside a data file; the caller locates it at the spec value that named the file."""
+    """A problem inside a data file. A file a spec names is located at the spec value that named it, the message
+    naming the line (``str``); a file named on the command line at its own line and cell (``line``, ``field``:
+    the 0-based column), with the message ``bare``."""
+
+    def __init__(self, bare: str, line: int | None = None, field: int | None = None, text: str | None = None):
+        super().__init__(text or (f"line {line}: {bare}" if line is not None else bare))
+        self.bare, self.line, self.field = bare, line, field
 
 
-def _number(cell: str, where: str) -> float:
+def _number(cell: str, line: int, field: int, columns: list[str] | None) -> float:
     try:
         return float(cell)
     except ValueError:
-        raise _Bad(f"{where}: '{cell.strip()[:40]}' is not a number") from None
+        named = f" (column {columns[field][:40]})" if columns else ""
+        raise _Bad(f"'{cell.strip()[:40]}' is not a number{named}", line, field) from None
 
 
 def _read_csv(full: Path) -> Table:
     try:
         with open(full, newline="", encoding="utf-8") as fh:
-            rows = [(i, r) for i, r in enumerate(csv.reader(fh), 1)
+            reader = csv.reader(fh)
+            rows = [(reader.line_num, r) for r in reader
                     if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
     except (OSError, UnicodeDecodeError, csv.Error) as e:
         raise _Bad(f"cannot read it: {e}") from None
@@ -94,25 +109,27 @@ def _read_csv(full: Path) -> Table:
         raise _Bad("it holds no numbers")
     if len(rows) > MAX_ROWS + 1:
         raise _Bad(f"more than {MAX_ROWS} rows")
-    columns = None
+    columns, header = None, None
     first = rows[0][1]
     try:
         [float(c) for c in first]
     except ValueError:
-        columns = [c.strip() for c in first]
+        columns, header = [c.strip() for c in first], rows[0][0]
         twice = sorted({c for c in columns if columns.count(c) > 1})
         if twice:  # the columns are looked up by name: the second would hide the first
-            raise _Bad(f"line {rows[0][0]}: the header names the column '{twice[0][:60]}' twice")
+            raise _Bad(f"the header names the column '{twice[0][:60]}' twice", header,
+                       len(columns) - 1 - columns[::-1].index(twice[0]))
         rows = rows[1:]
     widths = {len(r) for _, r in rows}
     if columns is not None and widths - {len(columns)}:
         i, r = next((i, r) for i, r in rows if len(r) != len(columns))
-        raise _Bad(f"line {i}: {len(r)} values for {len(columns)} columns")
+        raise _Bad(f"{len(r)} values for {len(columns)} columns", i, min(len(r), len(columns)) - 1)
     if len(widths) > 1:
         raise _Bad("rows must all have the same, non-zero number of columns")
     width = len(columns) if columns is not None else len(rows[0][1])
-    values = np.array([[_number(c, f"line {i}") for c in r] for i, r in rows], dtype=float).reshape(len(rows), width)
-    return Table(columns, values)
+    values = np.array([[_number(c, i, j, columns) for j, c in enumerate(r)] for i, r in rows],
+                      dtype=float).reshape(len(rows), width)
+    return Table(columns, values, tuple(i for i, _ in rows), header)
 
 
 def _check_npz_sizes(full: Path) -> None:
@@ -180,7 +197,10 @@ def read_data(full: Path, ref: DataRef) -> Table:
     if table.values.shape[0] > MAX_ROWS:
         raise _Bad(f"more than {MAX_ROWS} rows")
     if not np.all(np.isfinite(table.values)):
-        raise _Bad("it holds NaN or infinite values")
+        i, j = np.argwhere(~np.isfinite(table.values))[0]
+        named = f" (column {table.columns[j][:40]})" if table.columns else ""
+        raise _Bad(f"{float(table.values[i, j])!r} is not a finite number{named}",
+                   table.lines[i] if table.lines else None, int(j), text="it holds NaN or infinite values")
     return table
 
 
@@ -210,3 +230,58 @@ class DataFiles:
         """Column name -> values of the table named at ``path`` (a {table: ...} value), in the file's order."""
         t = self._tables[tuple(path)]
         return {name: t.values[:, j] for j, name in enumerate(t.columns)}
+
+    def row_name(self, path: tuple, row: int) -> str:
+        """Where data row ``row`` (0-based) of the file named at ``path`` lies, for messages: 'line N' of a CSV
+        file, 'row N' of an NPZ archive."""
+        lines = self._tables[tuple(path)].lines
+        return f"line {lines[row]}" if lines else f"row {row + 1}"
+
+
+@dataclass(frozen=True)
+class GivenFile:
+    """A table named on the command line (`hilo estimate --data`): the name as given, the file it is, its numbers;
+    ``at`` locates a cell at the file's own line and column."""
+
+    shown: str
+    full: Path
+    table: Table
+
+    def at(self, row: int | None = None, field: int = 0) -> Location:
+        """file:line:column of the cell ``field`` (0-based) of data row ``row`` (None: the header)."""
+        t = self.table
+        line = t.header if row is None else (t.lines[row] if t.lines else None)
+        return cell_location(self.full, self.shown, line, field)
+
+
+def cell_location(full: Path, shown: str, line: int | None, field: int | None) -> Location:
+    """The Location of cell ``field`` (0-based) on ``line`` of a CSV file: its column is the character where the
+    cell's text starts (exact for cells without quotes)."""
+    if line is None:
+        return Location(shown)
+    try:
+        with open(full, newline="", encoding="utf-8") as fh:
+            text = next((x for i, x in enumerate(fh, 1) if i == line), "")
+    except (OSError, UnicodeDecodeError):
+        return Location(shown, line)
+    cells = next(csv.reader([text.rstrip("\r\n")]), [])
+    k = min(field or 0, max(len(cells) - 1, 0))
+    column = 1 + sum(len(c) + 1 for c in cells[:k])
+    if k < len(cells):
+        column += len(cells[k]) - len(cells[k].lstrip())
+    return Location(shown, line, column)
+
+
+def read_given(given: Path, base_dir: Path, flag: str) -> GivenFile:
+    """The table in the file ``given`` on the command line (a path from the current folder); like every file a spec
+    reads it must lie in the spec's folder ``base_dir`` or below. Every problem is a SpecError: at ``flag`` for the
+    path, at the file's line and column for what is inside it."""
+    shown = str(given)
+    full = _inside(Path(given), base_dir, shown, Location(f"{flag} {shown}"), None,
+                   "the path is relative to the current folder",
+                   "hilo reads data only from the spec's folder and below: put the file there")
+    try:
+        table = read_data(full, DataRef((), "file", shown, "table"))
+    except _Bad as e:
+        raise SpecError(e.bare, cell_location(full, shown, e.line, e.field)) from None
+    return GivenFile(shown, full, table)

@@ -36,6 +36,7 @@ class LoopResult:
     setup_time: float = 0.0
     stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM)
     model_error: np.ndarray | None = None  # steps x nx: plant's x_{k+1} minus the model's prediction from x_k, u_k
+    estimator_times: np.ndarray | None = None  # per step: the estimator's update and prediction, seconds
 
     @property
     def steps(self) -> int:
@@ -240,5 +241,7 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     n = len(trace.U)
     y_last = plant.output(np.array(trace.X[n]), trace.U[-1] if n else u_idle, t)
     stopped_by = stop.signal or (signal.SIGINT if status == "interrupted" else None)
+    times = np.array(sensors.times[:n]) if sensors is not None and sensors.est is not None else None
     return trace.result(m, y_last, ref_names, steps_requested=sim.steps, status=status, message=message,
-                        setup_time=setup, stop_signal=stopped_by, model_error=meter.result(n, m.nx))
+                        setup_time=setup, stop_signal=stopped_by, model_error=meter.result(n, m.nx),
+                        estimator_times=times)

@@ -1,5 +1,5 @@
-"""The estimator of a spec and the plant's noise: built from the `estimator:` and `simulation.noise:`
-sections against the controller's model, every name and matrix checked at its place in the spec."""
+"""The loop's sensors: the plant's noise (`simulation.noise:`), the noisy measurements, and the estimator
+(loop/estimators.py) updated and predicted at each step, its estimate what the controller gets."""
 
 from __future__ import annotations
 
@@ -7,66 +7,9 @@ import time
 
 import numpy as np
 
-from hilo_cli.errors import SpecError, dotted, suggest
-from hilo_cli.model.matrices import weight_matrix
-
-
-def _names(given, known: list[str], what: str, smap, path: tuple) -> None:
-    for name in given:
-        if name not in known:
-            where = path + (name,)
-            raise SpecError(f"'{name}' is not {what}", smap.locate(where, key=True), dotted(where),
-                            hint=suggest(name, known) or f"{what.split(' of ')[0]}s: {', '.join(known) or 'none'}")
-
-
-def _covariance(raw, n: int, name: str, problem, definite: bool) -> np.ndarray:
-    path = ("estimator", name)
-    M = weight_matrix(raw, n, problem.smap, path, problem.files)
-    if definite and np.min(np.linalg.eigvalsh(M)) <= 0:
-        raise SpecError(f"{name} must be positive definite (its smallest eigenvalue is "
-                        f"{np.min(np.linalg.eigvalsh(M)):.3g})", problem.smap.locate(path), dotted(path),
-                        hint="give every variance a positive value")
-    return M
-
-
-def build_estimator(problem):
-    """The problem's estimator (KalmanFilter or UnscentedKalmanFilter), or None without an estimator section."""
-    est = problem.spec.estimator
-    if est is None:
-        return None
-    from hilo_cli.estimation.kalman import KalmanFilter
-    from hilo_cli.estimation.system import EstimationSystem
-    from hilo_cli.estimation.ukf import UnscentedKalmanFilter
-
-    m, smap = problem.model, problem.smap
-    if m.nz:
-        raise SpecError("the Kalman filters need a model without algebraic variables", smap.locate(("estimator",)),
-                        "estimator")
-    if est.measurements is not None:
-        _names(est.measurements, list(m.outputs), "an output of the model", smap, ("estimator", "measurements"))
-    elif not m.outputs:
-        raise SpecError("the model has no outputs to measure", smap.locate(("estimator",)), "estimator",
-                        hint="declare model.outputs (what the sensors give)")
-    _names(est.x0, list(m.states), "a state of the model", smap, ("estimator", "x0"))
-    system = EstimationSystem(m, est.measurements)
-    x0 = m.x0.copy()
-    for name, v in est.x0.items():
-        x0[m.states.index(name)] = v
-    P0 = _covariance(est.P0, m.nx, "P0", problem, True)
-    Q = _covariance(est.Q, m.nx, "Q", problem, est.type == "pf")  # the particles draw their noise from it
-    R = _covariance(est.R, system.ny, "R", problem, True)
-    if est.type == "pf":
-        from hilo_cli.estimation.particle import ParticleFilter
-
-        return ParticleFilter(system, x0, P0, Q, R, particles=est.particles, resampling=est.resampling,
-                              threshold=est.threshold, roughening=est.roughening, seed=est.seed)
-    if est.type == "ukf":
-        try:
-            return UnscentedKalmanFilter(system, x0, P0, Q, R, alpha=est.alpha, beta=est.beta, kappa=est.kappa)
-        except ValueError as e:
-            raise SpecError(str(e), smap.locate(("estimator", "kappa")), "estimator.kappa") from None
-    at = (x0, m.u_rest) if est.type == "kf" else None
-    return KalmanFilter(system, x0, P0, Q, R, linearize_at=at)
+from hilo_cli.errors import SpecError, dotted
+from hilo_cli.estimation.consistency import step_columns
+from hilo_cli.loop.estimators import build_estimator, check_names
 
 
 class PlantNoise:
@@ -79,8 +22,8 @@ class PlantNoise:
         if noise is None:
             return
         path = ("simulation", "noise")
-        _names(noise.process, list(m.states), "a state of the model", smap, path + ("process",))
-        _names(noise.measurement, measured, "a measured output", smap, path + ("measurement",))
+        check_names(noise.process, list(m.states), "a state of the model", smap, path + ("process",))
+        check_names(noise.measurement, measured, "a measured output", smap, path + ("measurement",))
         for group, values in (("process", noise.process), ("measurement", noise.measurement)):
             for name, std in values.items():
                 if not np.isfinite(std) or std < 0:
@@ -99,11 +42,13 @@ class PlantNoise:
 
 class Sensors:
     """The loop's view of the plant when it is measured: noisy measurements, the estimator's update and
-    prediction, and the columns it adds to the trajectory (meas_<output>, est_<state>, std_<state>)."""
+    prediction, and the columns it adds to the trajectory (meas_<output>, est_<state>, std_<state>, nees,
+    nis); ``times``: the estimator's update and prediction of each step, in seconds."""
 
     def __init__(self, problem, estimator):
         self.est, m = estimator, problem.model
-        self.states = list(m.states)
+        self.nx = m.nx
+        self.states = estimator.sys.names if estimator is not None else list(m.states)
         self.measured = estimator.sys.measurements if estimator is not None else list(m.outputs)
         self.index = [list(m.outputs).index(n) for n in self.measured]
         self.noise = PlantNoise(problem, self.measured)
@@ -127,12 +72,13 @@ class Sensors:
             start = time.perf_counter()
             self.est.update(y, u_prev, t)
             self.times.append(time.perf_counter() - start)
-            seen = self.est.x.copy()
             std = np.sqrt(np.maximum(np.diag(self.est.P), 0.0))
-            cols.update({f"est_{s}": v for s, v in zip(self.states, seen)})
+            cols.update({f"est_{s}": v for s, v in zip(self.states, self.est.x)})
             cols.update({f"std_{s}": v for s, v in zip(self.states, std)})
             if hasattr(self.est, "ess"):  # a particle filter: its effective sample size, before resampling
                 cols["pf_ess"] = self.est.ess
+            cols.update(step_columns(self.est, x))  # nees against the true state, nis of the update
+            seen = self.est.x[:self.nx].copy()  # the states; estimated parameters stay with the estimator
         for key, val in cols.items():
             trace.extra.setdefault(key, [np.nan] * k).append(float(val))
         return seen

@@ -23,7 +23,7 @@ from hilo_cli.spec.model import Model as ModelSpec
 
 # the columns of trajectory.csv besides the model's own names (docs/results.md): no variable may take them
 RESULT_COLUMNS = {"t", "dt", "max_slack", "horizon_time", "pid_error", "pid_integral", "round_trip_ms",
-                  "board_ticks", "board_iterations", "board_status", "board_instructions", "tries"}
+                  "board_ticks", "board_iterations", "board_status", "board_instructions", "tries", "nees", "nis"}
 
 
 def _check_declarations(spec: ModelSpec, smap: SourceMap, reserved: set) -> dict:

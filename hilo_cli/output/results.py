@@ -20,7 +20,7 @@ from hilo_cli.loop.problem import Problem
 from hilo_cli.output.folder import check_target, publish, staging
 
 
-def _versions() -> dict:
+def package_versions() -> dict:
     out = {"python": platform.python_version(), "hilo": __version__}
     for pkg in ("casadi", "numpy", "pydantic", "pyyaml", "matplotlib"):
         try:
@@ -30,7 +30,7 @@ def _versions() -> dict:
     return out
 
 
-def _num(v: float):
+def json_number(v: float):
     """JSON has no NaN or infinity; write them as null."""
     v = float(v)
     return v if math.isfinite(v) else None
@@ -65,25 +65,45 @@ def _mismatch(problem: Problem, res: LoopResult) -> dict | None:
     ok = E[np.all(np.isfinite(E), axis=1)]
     names = problem.model.states
     return {"plant": "simulation.plant" if sim.plant is not None else "simulation.parameters",
-            "one_step_error_rms": {n: _num(np.sqrt(np.mean(ok[:, i] ** 2))) if len(ok) else None
+            "one_step_error_rms": {n: json_number(np.sqrt(np.mean(ok[:, i] ** 2))) if len(ok) else None
                                    for i, n in enumerate(names)},
-            "one_step_error_max": {n: _num(np.abs(ok[:, i]).max()) if len(ok) else None for i, n in enumerate(names)},
+            "one_step_error_max": {n: json_number(np.abs(ok[:, i]).max()) if len(ok) else None
+                                   for i, n in enumerate(names)},
             "steps_without_prediction": int(len(E) - len(ok))}
 
 
 def _estimation(problem: Problem, res: LoopResult) -> dict | None:
-    """The estimator's error against the true state over the steps: RMS and max per state, and the share of
-    the steps where the truth lay inside the estimate's 3-sigma band."""
+    """The estimator's error against the true state over the steps (estimation_block)."""
     est = problem.spec.estimator
     states = problem.model.states
     if est is None or not all(f"est_{s}" in res.extra for s in states) or res.steps == 0:
         return None
     E = np.column_stack([res.extra[f"est_{s}"] for s in states]) - res.X[:res.steps]
     S = np.column_stack([res.extra[f"std_{s}"] for s in states])
-    return {"type": est.type,
-            "rms_error": {s: _num(np.sqrt(np.mean(E[:, i] ** 2))) for i, s in enumerate(states)},
-            "max_error": {s: _num(np.max(np.abs(E[:, i]))) for i, s in enumerate(states)},
-            "inside_3_sigma": {s: _num(np.mean(np.abs(E[:, i]) <= 3 * S[:, i])) for i, s in enumerate(states)}}
+    ny = len(est.measurements if est.measurements is not None else problem.model.outputs)
+    return estimation_block(est.type, states, E, S, res.extra.get("nees"), res.extra.get("nis"), ny,
+                            res.estimator_times)
+
+
+def estimation_block(kind: str, states: list[str], E, S, nees=None, nis=None, ny: int = 0, times=None) -> dict:
+    """summary.json's `estimation`: with the errors E (estimate - truth, steps x states; None without a truth) and
+    standard deviations S, the RMS and max error and the share of the steps where the truth lay inside the
+    estimate's 3-sigma band, per state, and the average NEES with its 95% bounds; the average NIS with its bounds
+    (estimators with an innovation); the estimator's time per step (update and prediction)."""
+    from hilo_cli.estimation.consistency import chi2_band
+
+    out: dict = {"type": kind}
+    if E is not None:
+        out.update({
+            "rms_error": {s: json_number(np.sqrt(np.mean(E[:, i] ** 2))) for i, s in enumerate(states)},
+            "max_error": {s: json_number(np.max(np.abs(E[:, i]))) for i, s in enumerate(states)},
+            "inside_3_sigma": {s: json_number(np.mean(np.abs(E[:, i]) <= 3 * S[:, i])) for i, s in enumerate(states)},
+            "nees": chi2_band(nees, len(states)) if nees is not None else None})
+    out["nis"] = chi2_band(nis, ny) if nis is not None else None
+    t = np.asarray(times if times is not None else [], dtype=float)
+    out["time_per_step_s"] = {"median": json_number(np.median(t)) if t.size else None,
+                              "max": json_number(t.max()) if t.size else None}
+    return out
 
 
 def summary(problem: Problem, res: LoopResult) -> dict:
@@ -93,29 +113,30 @@ def summary(problem: Problem, res: LoopResult) -> dict:
         "name": problem.spec.name,
         "spec": str(problem.path),
         "spec_sha256": problem.sha256,
-        "versions": _versions(),
+        "versions": package_versions(),
         "status": res.status,
         "success": res.success,
         "message": res.message,
         "steps_requested": res.steps_requested,
         "steps_completed": res.steps,
         "solver_failures": sum(1 for i in res.infos if not i.success),
-        "closed_loop_cost": _num(closed_loop_cost(problem, res)),
-        "max_constraint_violation": _num(constraint_violation(problem, res)),
+        "closed_loop_cost": json_number(closed_loop_cost(problem, res)),
+        "max_constraint_violation": json_number(constraint_violation(problem, res)),
         "setup_time_s": res.setup_time,
         "solve_time_s": {
-            "median": _num(np.median(times)) if times.size else None,
-            "max": _num(times.max()) if times.size else None,
-            "total": _num(times.sum()) if times.size else None,
+            "median": json_number(np.median(times)) if times.size else None,
+            "max": json_number(times.max()) if times.size else None,
+            "total": json_number(times.sum()) if times.size else None,
         },
-        "final_state": {n: _num(v) for n, v in zip(m.states, res.X[-1])},
+        "final_state": {n: json_number(v) for n, v in zip(m.states, res.X[-1])},
         "controller": problem.spec.controller.type if problem.spec.controller else None,
-        "max_slack": _num(np.max(res.extra["max_slack"], initial=0.0)) if "max_slack" in res.extra else None,
+        "max_slack": json_number(np.max(res.extra["max_slack"], initial=0.0)) if "max_slack" in res.extra else None,
         "model_mismatch": _mismatch(problem, res),
         "estimation": _estimation(problem, res),
-        "steps": [{"k": k, "t": _num(res.t[k]) if k < len(res.t) else None, "status": i.status, "success": i.success,
-                   "iterations": i.iterations, "solve_time_s": i.solve_time, "cost": _num(i.cost),
-                   **({"slack": _num(i.extra["max_slack"])} if "max_slack" in i.extra else {})}
+        "steps": [{"k": k, "t": json_number(res.t[k]) if k < len(res.t) else None, "status": i.status,
+                   "success": i.success,
+                   "iterations": i.iterations, "solve_time_s": i.solve_time, "cost": json_number(i.cost),
+                   **({"slack": json_number(i.extra["max_slack"])} if "max_slack" in i.extra else {})}
                   for k, i in enumerate(res.infos)],
     }
 

@@ -5,11 +5,15 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Union
 
-from pydantic import Field
+from pydantic import Field, ValidationInfo, field_validator
+from pydantic_core import PydanticCustomError
 
 from hilo_cli.spec.base import Matrix, Name, Strict
+from hilo_cli.spec.control import _allowed_options
+from hilo_cli.spec.solver_options import NLP_SOLVERS
 
-ESTIMATOR_TYPES = ("kf", "ekf", "ukf", "pf")
+ESTIMATOR_TYPES = ("kf", "ekf", "ukf", "pf", "mhe")
+MAX_HORIZON = 1000
 MAX_PARTICLES = 1_000_000
 
 
@@ -35,6 +39,10 @@ class _Estimator(Strict):  # what every estimator takes
                                         "Default: 1e-6.")
     R: Matrix = Field(1e-4, description="Covariance of the measurement noise, as the filter assumes it. Default: "
                                         "1e-4.")
+    parameters: list[Name] = Field(default_factory=list, description="Model parameters estimated with the state: "
+                                   "they join it after the states (x0 may give their guess, P0 and Q are then "
+                                   "sized states + parameters; a parameter's Q is the variance of its random walk "
+                                   "per step). Default: none.")
 
 
 class Kf(_Estimator):
@@ -78,4 +86,55 @@ class Pf(_Estimator):
     seed: int = Field(0, ge=0, le=2 ** 32 - 1, description="Seed of the particles' draws. Default: 0.")
 
 
-Estimator = Annotated[Union[Kf, Ekf, Ukf, Pf], Field(discriminator="type")]
+class Bound(Strict):
+    """Bounds on one estimated state or parameter."""
+
+    min: float | None = Field(None, description="Lower bound. Default: none.")
+    max: float | None = Field(None, description="Upper bound. Default: none.")
+
+
+class MheSolver(Strict):
+    """The solver of the moving horizon window and its options."""
+
+    name: Literal["gauss_newton", "ipopt", "sqpmethod"] = Field(
+        "gauss_newton", description="gauss_newton (hilo's bounded Gauss-Newton: the window is a least-squares "
+                                    "problem; the fastest), ipopt (interior point) or sqpmethod (CasADi's SQP "
+                                    "with qrqp). Default: gauss_newton.")
+    options: dict[str, float | int | str | bool] = Field(
+        default_factory=dict, description="Options of ipopt or sqpmethod, from the allow-lists of docs/security.md "
+                                          "(none for gauss_newton). Default: none.")
+    tol: float | None = Field(None, gt=0, description="Convergence tolerance (gauss_newton: of the step, relative "
+                                                      "to the variables). Default: 1e-10 for gauss_newton, 1e-8 "
+                                                      "for the others.")
+    max_iter: int = Field(50, ge=1, le=100_000, description="Iteration limit per window. Default: 50.")
+
+    @field_validator("options")
+    @classmethod
+    def _allowed(cls, v, info: ValidationInfo):
+        name = info.data.get("name")
+        if name == "gauss_newton" and v:
+            raise PydanticCustomError("solver_option", "{message}", {
+                "message": "gauss_newton takes no options (only tol and max_iter)", "option": next(iter(v))})
+        return v if name == "gauss_newton" else _allowed_options(v, name, NLP_SOLVERS)
+
+
+class Mhe(_Estimator):
+    """Moving horizon estimation: the states over the last `horizon` intervals that best explain the window's
+    measurements (weighted least squares: the measurements by R^-1, the process noise by Q^-1, the arrival
+    cost on the window's first state), within bounds, solved at every sample."""
+
+    type: Literal["mhe"] = Field(description="mhe: moving horizon estimation.")
+    horizon: int = Field(ge=1, le=MAX_HORIZON, description="Number of sampling intervals in the window (it holds "
+                                                           "horizon + 1 measurements, the newest included).")
+    arrival: Literal["ekf", "fixed", "none"] = Field("ekf", description="The arrival cost: ekf (the mean and "
+                                                     "covariance of an extended Kalman filter run on the "
+                                                     "measurements that leave the window), fixed (weight P0^-1 "
+                                                     "on the previous estimate of the window's first state) or "
+                                                     "none. Default: ekf.")
+    bounds: dict[Name, Bound] = Field(default_factory=dict, description="Bounds on states and estimated "
+                                      "parameters by name, e.g. {cA: {min: 0}}. Default: none.")
+    solver: MheSolver = Field(default_factory=MheSolver, description="The solver of the "
+                           "window. Default: gauss_newton.")
+
+
+Estimator = Annotated[Union[Kf, Ekf, Ukf, Pf, Mhe], Field(discriminator="type")]

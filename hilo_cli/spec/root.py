@@ -6,7 +6,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import Discriminator, Field, Tag
 
-from hilo_cli.spec.base import Name, Strict
+from hilo_cli.spec.base import DataField, Name, Strict
 from hilo_cli.spec.codegen import Codegen
 from hilo_cli.spec.control import Controller
 from hilo_cli.spec.estimation import Estimator, Noise
@@ -27,6 +27,24 @@ def _plant_tag(v: Any) -> str:
 Plant = Annotated[Union[Annotated[Model, Tag("model")], Annotated[PlantFile, Tag("file")]], Discriminator(_plant_tag)]
 
 
+class InputTable(Strict):
+    """The inputs from a table beside the spec, each row's values held from its t until the next row's t."""
+
+    file: str = Field(description="A CSV file with a header row (or an NPZ file of vectors), relative to the spec's "
+                                  "folder: a column t, increasing, and one column per input of the model, no other. "
+                                  "It starts at t <= 0 and reaches the last sampling instant of the run (the last "
+                                  "row holds over the last interval).")
+
+
+def _inputs_tag(v: Any) -> str:
+    return "file" if isinstance(v, dict) and set(v) == {"file"} else "expressions"
+
+
+Inputs = Annotated[Union[Annotated[InputTable, Tag("file")],
+                         Annotated[dict[Name, Union[str, float]], Tag("expressions")]], Discriminator(_inputs_tag),
+                   DataField("dataset")]
+
+
 class Simulation(Strict):
     """The closed loop run by `hilo run`."""
 
@@ -44,9 +62,10 @@ class Simulation(Strict):
                                 "model: a model section, or {file: other.yaml} (a spec in the same folder). It has "
                                 "the model's states, inputs and algebraic variables, by name and in order, and may "
                                 "not use learned components. Default: the spec's model.")
-    inputs: dict[Name, str | float] = Field(default_factory=dict, description="Without a controller: each input "
-                                            "as an expression of time t and the parameters, e.g. {u: '-0.002'} or "
-                                            "{F: '1 + sin(2*t)'}; inputs not named stay at rest. Default: none.")
+    inputs: Inputs = Field(default_factory=dict, description="Without a controller: each input as an expression "
+                           "of time t and the parameters, e.g. {u: '-0.002'} or {F: '1 + sin(2*t)'} (inputs not "
+                           "named stay at rest), or {file: inputs.csv}: a table of t and every input, held from "
+                           "each row's t to the next (zero-order hold). Default: none.")
     noise: Noise | None = Field(None, description="Seeded Gaussian process and measurement noise of the plant. "
                                 "Default: none.")
     on_solver_failure: Literal["stop", "continue"] = Field(
@@ -66,8 +85,8 @@ class Spec(Strict):
     controller: Controller | None = Field(None, description="The controller, chosen by its type: nmpc, lmpc, "
                                                             "lqr or pid. Default: none (open-loop simulation "
                                                             "with zero inputs).")
-    estimator: Estimator | None = Field(None, description="A state estimator, chosen by its type: kf, ekf, ukf "
-                                        "or pf. The controller then gets its estimate from the noisy measurements "
+    estimator: Estimator | None = Field(None, description="A state estimator, chosen by its type: kf, ekf, ukf, "
+                                        "pf or mhe. The controller then gets its estimate from the noisy measurements "
                                         "instead of the true state. Default: none.")
     learned: dict[Name, Learned] = Field(default_factory=dict, description="Learned components by name, each "
                                          "called by that name in equations, outputs, costs, constraints and "

@@ -1,0 +1,84 @@
+"""Writer of `hilo estimate`: estimates.csv and summary.json of an estimator's run over recorded data, written
+atomically as one folder (output/folder.py), like the results of `hilo run`."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from hilo_cli.loop.replay import Log, Replay
+from hilo_cli.output.folder import check_target, publish, staging
+from hilo_cli.output.results import estimation_block, json_number, package_versions
+
+
+def estimates_csv(problem, log: Log, rep: Replay, measured: list[str]) -> str:
+    """One row per row of the log that was estimated: t, the inputs, meas_<output> (the measured outputs), est_<name>
+    and std_<name> (after the update), the true states when the log has them, nees, nis and pf_ess when there
+    are."""
+    m = problem.model
+    n = rep.rows
+    blocks = [("t", log.t[:n, None], ["t"]), ("u", log.U[:n], m.inputs),
+              ("meas", log.Y[:n], [f"meas_{y}" for y in measured]),
+              ("est", rep.est, [f"est_{s}" for s in rep.names]), ("std", rep.std, [f"std_{s}" for s in rep.names])]
+    if log.X is not None:
+        blocks.append(("truth", log.X[:n], m.states))
+    for key, values in rep.extra.items():
+        blocks.append((key, values[:, None], [key]))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([c for _, _, names in blocks for c in names])
+    table = np.hstack([np.asarray(v, dtype=float).reshape(n, len(names)) for _, v, names in blocks])
+    for row in table:
+        w.writerow(["" if not np.isfinite(v) else repr(float(v)) for v in row])
+    return buf.getvalue()
+
+
+def estimate_summary(problem, log: Log, rep: Replay, measured: list[str]) -> dict:
+    m, est = problem.model, problem.spec.estimator
+    E = S = None
+    if log.X is not None:
+        E = rep.est[:, :m.nx] - log.X[:rep.rows]
+        S = rep.std[:, :m.nx]
+    block = estimation_block(est.type, m.states, E, S, rep.extra.get("nees"), rep.extra.get("nis"), len(measured),
+                             rep.times)
+    block["time_per_step_s"]["total"] = json_number(rep.times.sum()) if rep.times.size else None
+    return {
+        "name": problem.spec.name,
+        "spec": str(problem.path),
+        "spec_sha256": problem.sha256,
+        "data": log.file.shown,
+        "data_sha256": hashlib.sha256(log.file.full.read_bytes()).hexdigest(),
+        "versions": package_versions(),
+        "status": rep.status,
+        "success": rep.status == "completed",
+        "message": rep.message,
+        "rows": len(log.t),
+        "rows_estimated": rep.rows,
+        "measurements": measured,
+        "truth": log.X is not None,
+        "ignored_columns": log.ignored,
+        "setup_time_s": rep.setup_time,
+        "final_estimate": {s: json_number(v) for s, v in zip(rep.names, rep.est[-1])} if rep.rows else None,
+        "estimation": block,
+    }
+
+
+def write_estimates(problem, log: Log, rep: Replay, out_dir: Path, measured: list[str]) -> dict:
+    """estimates.csv and summary.json into a hidden sibling folder, then swapped into place."""
+    out_dir = check_target(out_dir)
+    tmp = staging(out_dir)
+    try:
+        (tmp / "estimates.csv").write_text(estimates_csv(problem, log, rep, measured), encoding="utf-8")
+        summ = estimate_summary(problem, log, rep, measured)
+        (tmp / "summary.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
+        publish(tmp, out_dir)
+        return summ
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
