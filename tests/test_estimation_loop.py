@@ -170,3 +170,43 @@ def test_the_shipped_cstr_particle_filter(tmp_path):
     assert e[-1] < 0.01 and e[100:].max() < 0.05
     ess = tr["pf_ess"][:-1]
     assert np.all((ess >= 1) & (ess <= 50)) and ess.min() < 25  # it resamples (below half of 50)
+
+
+def test_full_noise_covariances_are_drawn_as_given(tmp_path):
+    """process_covariance and measurement_covariance with correlations: on a discrete model that holds its
+    state (x+ = x), the trajectory's increments are the process noise and meas - output the measurement noise;
+    their sample covariances over 4,000 steps match the given ones within 5 standard errors of a sample
+    covariance (sqrt((S_ij^2 + S_ii S_jj) / K))."""
+    spec = """hilo: 1
+name: hold
+model:
+  time: discrete
+  dt: 1
+  states: {a: {}, b: {}}
+  equations: |
+    a(k+1) = a
+    b(k+1) = b
+  outputs: {ya: {expr: a}, yb: {expr: b}}
+  x0: {a: 0, b: 0}
+simulation:
+  steps: 4000
+  noise:
+    process_covariance: [[4.0e-2, 3.0e-2], [3.0e-2, 9.0e-2]]
+    measurement_covariance: [[1.0e-2, -8.0e-3], [-8.0e-3, 1.0e-2]]
+    seed: 3
+"""
+    (tmp_path / "s.yaml").write_text(spec)
+    r = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "o", "--no-plots")
+    assert r.exit_code == 0, r.output
+    tr = table(tmp_path / "o" / "trajectory.csv")
+    W = np.column_stack([np.diff(tr["a"]), np.diff(tr["b"])])
+    V = np.column_stack([tr["meas_ya"][:-1] - tr["a"][:-1], tr["meas_yb"][:-1] - tr["b"][:-1]])
+    for sample, given in ((W, [[4e-2, 3e-2], [3e-2, 9e-2]]), (V, [[1e-2, -8e-3], [-8e-3, 1e-2]])):
+        S, K = np.array(given), len(sample)
+        se = np.sqrt((S ** 2 + np.outer(np.diag(S), np.diag(S))) / K)
+        assert np.all(np.abs(np.cov(sample.T) - S) < 5 * se), (np.cov(sample.T), S)
+    (tmp_path / "s.yaml").write_text(spec.replace("    seed: 3", "    process: {a: 0.1}\n    seed: 3"))
+    r = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "o2")
+    lines = r.output.strip().splitlines()
+    assert r.exit_code == 2 and len(lines) == 1 and re.match(r"error: .*s\.yaml:\d+:\d+: ", lines[0])
+    assert "simulation.noise.process_covariance: give process or process_covariance, not both" in lines[0]

@@ -10,34 +10,51 @@ import numpy as np
 from hilo_cli.errors import SpecError, dotted
 from hilo_cli.estimation.consistency import step_columns
 from hilo_cli.loop.estimators import build_estimator, check_names
+from hilo_cli.model.matrices import weight_matrix
 
 
 class PlantNoise:
-    """Seeded noise: w after each step (per state), v on each measurement (per output)."""
+    """Seeded noise: w after each step (over the states), v on each measurement (over the measured outputs),
+    from standard deviations by name (independent) or full covariances (drawn through a square root)."""
 
     def __init__(self, problem, measured: list[str]):
-        noise, m, smap = problem.spec.simulation.noise, problem.model, problem.smap
+        noise, m = problem.spec.simulation.noise, problem.model
         self.process, self.measurement = np.zeros(m.nx), np.zeros(len(measured))
+        self.process_root = self.measurement_root = None
         self.rng = np.random.default_rng(0)
         if noise is None:
             return
-        path = ("simulation", "noise")
-        check_names(noise.process, list(m.states), "a state of the model", smap, path + ("process",))
-        check_names(noise.measurement, measured, "a measured output", smap, path + ("measurement",))
-        for group, values in (("process", noise.process), ("measurement", noise.measurement)):
-            for name, std in values.items():
-                if not np.isfinite(std) or std < 0:
-                    where = path + (group, name)
-                    raise SpecError(f"a standard deviation is >= 0, got {std}", smap.locate(where), dotted(where))
-        self.process = np.array([noise.process.get(s, 0.0) for s in m.states])
-        self.measurement = np.array([noise.measurement.get(o, 0.0) for o in measured])
+        self.process, self.process_root = self._group(problem, "process", list(m.states), "a state of the model")
+        self.measurement, self.measurement_root = self._group(problem, "measurement", measured, "a measured output")
         self.rng = np.random.default_rng(noise.seed)
 
+    @staticmethod
+    def _group(problem, group: str, names: list[str], what: str):
+        """(standard deviations, None) from the names' dict, or (zeros, a root L with L L' = the covariance)."""
+        noise, smap, path = problem.spec.simulation.noise, problem.smap, ("simulation", "noise")
+        by_name, cov = getattr(noise, group), getattr(noise, f"{group}_covariance")
+        if cov is not None:
+            where = path + (f"{group}_covariance",)
+            if by_name:
+                raise SpecError(f"give {group} or {group}_covariance, not both", smap.locate(where, key=True),
+                                dotted(where))
+            M = weight_matrix(cov, len(names), smap, where, problem.files)
+            lam, V = np.linalg.eigh(M)
+            return np.zeros(len(names)), V * np.sqrt(np.maximum(lam, 0.0))
+        check_names(by_name, names, what, smap, path + (group,))
+        for name, std in by_name.items():
+            if not np.isfinite(std) or std < 0:
+                where = path + (group, name)
+                raise SpecError(f"a standard deviation is >= 0, got {std}", smap.locate(where), dotted(where))
+        return np.array([by_name.get(n, 0.0) for n in names]), None
+
     def w(self) -> np.ndarray:
-        return self.process * self.rng.standard_normal(len(self.process))
+        z = self.rng.standard_normal(len(self.process))
+        return self.process * z if self.process_root is None else self.process_root @ z
 
     def v(self) -> np.ndarray:
-        return self.measurement * self.rng.standard_normal(len(self.measurement))
+        z = self.rng.standard_normal(len(self.measurement))
+        return self.measurement * z if self.measurement_root is None else self.measurement_root @ z
 
 
 class Sensors:

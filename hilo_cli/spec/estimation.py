@@ -25,6 +25,12 @@ class Noise(Strict):
                                        "to each named state after every step. Default: none.")
     measurement: dict[Name, float] = Field(default_factory=dict, description="Standard deviation of the noise "
                                            "added to each named output when it is measured. Default: none.")
+    process_covariance: Matrix | None = Field(None, description="Instead of process: the full covariance of the "
+                                              "process noise over the states (a number, a diagonal or a matrix). "
+                                              "Default: none.")
+    measurement_covariance: Matrix | None = Field(None, description="Instead of measurement: the full covariance "
+                                                  "of the measurement noise over the measured outputs, in their "
+                                                  "order. Default: none.")
     seed: int = Field(0, ge=0, description="Seed of both: the same seed gives the same run. Default: 0.")
 
 
