@@ -200,6 +200,9 @@ def test_estimate_on_a_simulated_log_is_the_closed_loop_and_filterpys_ekf(tmp_pa
     assert np.allclose([s["estimation"]["rms_error"][x] for x in ("x1", "x2")], np.sqrt(np.mean(E ** 2, axis=0)))
     t = s["estimation"]["time_per_step_s"]
     assert 0 < t["median"] <= t["max"] < 0.05 and t["total"] >= t["max"]
+    png = tmp_path / "est" / "plots" / "estimates.png"
+    assert s["plots"] == ["plots/estimates.png"] and s["plot_error"] is None
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("problem", ["cstr_ukf", "cstr_pf"])

@@ -23,13 +23,14 @@ def command(spec: Path = typer.Argument(..., help="The spec file; its estimator:
                                                                    "results/<name>-estimate/."),
             set_: Optional[List[str]] = SetOption,
             allow_large: bool = LargeOption,
+            no_plots: bool = typer.Option(False, "--no-plots", help="Skip plots/estimates.png."),
             quiet: bool = typer.Option(False, "--quiet", "-q", help="No summary line.")) -> None:
     """Run the spec's estimator over recorded data.
 
     At each row of LOG (rows the model's dt apart): update with its measurements, record the estimate,
-    predict with its inputs. Writes estimates.csv and summary.json to results/<name>-estimate/ (or --out), a
-    folder hilo wrote or a new one. With the true states in LOG, summary.json has the estimate's RMS error
-    and NEES; NIS for the Kalman filters either way."""
+    predict with its inputs. Writes estimates.csv, summary.json and plots/estimates.png to
+    results/<name>-estimate/ (or --out), a folder hilo wrote or a new one. With the true states in LOG,
+    summary.json has the estimate's RMS error and NEES; NIS for the Kalman filters either way."""
     from hilo_cli.loop.estimate import build_estimator
     from hilo_cli.loop.problem import load_problem
     from hilo_cli.loop.replay import read_log, replay
@@ -49,7 +50,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file; its estimator:
     log = read_log(problem, estimator, data)
     rep = replay(problem, estimator, log, setup)
     measured = list(estimator.sys.measurements)
-    summ = write_estimates(problem, log, rep, out_dir, measured)
+    summ = write_estimates(problem, log, rep, out_dir, measured, plots=not no_plots)
     if rep.status == "interrupted":
         typer.echo(f"interrupted: {rep.message}; the rows done are in {out_dir}", err=True)
         raise typer.Exit(EXIT_INTERRUPTED)

@@ -69,13 +69,49 @@ def estimate_summary(problem, log: Log, rep: Replay, measured: list[str]) -> dic
     }
 
 
-def write_estimates(problem, log: Log, rep: Replay, out_dir: Path, measured: list[str]) -> dict:
-    """estimates.csv and summary.json into a hidden sibling folder, then swapped into place."""
+def estimate_plot(problem, log: Log, rep: Replay, path: Path) -> None:
+    """plots/estimates.png: each estimated state and parameter with its 3-sigma band, over the truth when the
+    log has it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n, t = len(rep.names), log.t[:rep.rows]
+    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n + 0.8), sharex=True, squeeze=False)
+    for i, name in enumerate(rep.names):
+        ax, est, std = axes[i, 0], rep.est[:, i], rep.std[:, i]
+        if log.X is not None and i < problem.model.nx:
+            ax.plot(t, log.X[:rep.rows, i], color="C0", label="truth")
+        ax.plot(t, est, color="C4", linewidth=1, label="estimate")
+        ax.fill_between(t, est - 3 * std, est + 3 * std, color="C4", alpha=0.2, linewidth=0, label="3 sigma")
+        unit = problem.model.meta.get(name, {}).get("unit")
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"{problem.spec.name}: {problem.spec.estimator.type} on {log.file.shown}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_estimates(problem, log: Log, rep: Replay, out_dir: Path, measured: list[str], plots: bool = True) -> dict:
+    """estimates.csv, summary.json and plots/estimates.png into a hidden sibling folder, then swapped into
+    place. A plot that fails is reported in summary.json; the data files stay."""
     out_dir = check_target(out_dir)
     tmp = staging(out_dir)
     try:
         (tmp / "estimates.csv").write_text(estimates_csv(problem, log, rep, measured), encoding="utf-8")
         summ = estimate_summary(problem, log, rep, measured)
+        summ["plots"], summ["plot_error"] = [], None
+        if plots and rep.rows:
+            try:
+                (tmp / "plots").mkdir()
+                estimate_plot(problem, log, rep, tmp / "plots" / "estimates.png")
+                summ["plots"] = ["plots/estimates.png"]
+            except Exception as e:  # noqa: BLE001 - a plot must not cost the data
+                summ["plot_error"] = f"{type(e).__name__}: {e}"
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
         publish(tmp, out_dir)
         return summ
