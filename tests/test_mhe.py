@@ -39,8 +39,10 @@ def test_mhe_with_the_kalman_arrival_cost_is_the_kalman_filter(horizon):
         mhe.update(y, u)
         assert mhe.success
         assert np.max(np.abs(mhe.x - kf.x)) < 1e-6 and np.max(np.abs(mhe.P - kf.P)) < 1e-6
+        assert np.max(np.abs(mhe.innovation - kf.innovation)) < 1e-6 and np.max(np.abs(mhe.S - kf.S)) < 1e-6
         kf.predict(u)
         mhe.predict(u)
+        assert np.max(np.abs(mhe.x - kf.x)) < 1e-6 and np.max(np.abs(mhe.P - kf.P)) < 1e-6
 
 
 def batch_least_squares(Y, U, k):

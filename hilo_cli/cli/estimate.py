@@ -30,7 +30,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file; its estimator:
     At each row of LOG (rows the model's dt apart): update with its measurements, record the estimate,
     predict with its inputs. Writes estimates.csv, summary.json and plots/estimates.png to
     results/<name>-estimate/ (or --out), a folder hilo wrote or a new one. With the true states in LOG,
-    summary.json has the estimate's RMS error and NEES; NIS for the Kalman filters either way."""
+    summary.json has the estimate's RMS error and NEES; NIS for the Kalman filters and MHE either way."""
     from hilo_cli.loop.estimate import build_estimator
     from hilo_cli.loop.problem import load_problem
     from hilo_cli.loop.replay import read_log, replay

@@ -53,7 +53,7 @@ def chi2_band(values, dof: int) -> dict:
 
 def step_columns(estimator, truth) -> dict:
     """The trajectory's columns of one step: nees (over the states, the first len(truth) entries of the estimate;
-    estimated parameters left out) and nis (for the Kalman filters)."""
+    estimated parameters left out) and nis (for the Kalman filters and MHE)."""
     n = len(truth)
     out = {"nees": normalized_square(np.asarray(estimator.x, dtype=float)[:n] - np.asarray(truth, dtype=float),
                                      np.atleast_2d(estimator.P)[:n, :n])}

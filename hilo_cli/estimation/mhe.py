@@ -64,7 +64,9 @@ class _Window:
 
 class MovingHorizonEstimator:
     """update(y, u, t) solves the window ending at the measurement y; predict(u, t) records the input applied
-    until the next one. ``x`` and ``P``: the estimate of the newest state and its covariance."""
+    until the next one. ``x`` and ``P``: the estimate of the newest state and its covariance (after predict:
+    the prediction and A P A' + Q); ``innovation`` and ``S``: the newest measurement's residual against the
+    prediction and its covariance H P H' + R (for NIS)."""
 
     def __init__(self, system: EstimationSystem, x0, P0, Q, R, horizon: int, arrival: str = "ekf",
                  lb=None, ub=None, p=None, solver=None):
@@ -82,6 +84,7 @@ class MovingHorizonEstimator:
         self.lb = np.full(n, -np.inf) if lb is None else np.asarray(lb, dtype=float)
         self.ub = np.full(n, np.inf) if ub is None else np.asarray(ub, dtype=float)
         self.x, self.P = self.x0.copy(), self.P0.copy()
+        self.innovation, self.S = np.zeros(s.ny), self.R.copy()
         self.window = _Window(s, N)
         self.xbar, self.Lw = self._project(self.x0), self._arrival_weight(self.P0)
         self.iterations = 0
@@ -140,6 +143,11 @@ class MovingHorizonEstimator:
     def update(self, y, u, t: float = 0.0) -> None:
         """The measurement y at t (u: the input held then): the window moves on by one and is solved."""
         d, s = self.window, self.sys
+        # the innovation of the prediction and its covariance (the Kalman filter's in the linear case): for NIS
+        at = (self.x, np.asarray(u, dtype=float).ravel(), self.p, t)
+        H = np.asarray(s.H(*at))
+        self.innovation = np.asarray(y, dtype=float).ravel() - np.asarray(s.h(*at)).ravel()
+        self.S = H @ self.P @ H.T + self.R
         if d.full:  # the oldest stage leaves the window: its data go into the arrival cost of the next one
             self._slide(*d.oldest())
         d.push(np.asarray(y, dtype=float).ravel(), np.asarray(u, dtype=float).ravel(), t)
@@ -188,7 +196,10 @@ class MovingHorizonEstimator:
     def predict(self, u, t: float = 0.0) -> None:
         """Records the input applied from the newest measurement on, and predicts x to the next sample."""
         self.window.pending = np.asarray(u, dtype=float).ravel().copy()
-        self.x = np.asarray(self.sys.f(self.x, self.window.pending, self.p, t)).ravel()
+        at = (self.x, self.window.pending, self.p, t)
+        A = np.asarray(self.sys.A(*at))
+        self.x = np.asarray(self.sys.f(*at)).ravel()
+        self.P = A @ self.P @ A.T + self.Q  # the prediction's covariance (NaN stays NaN)
 
 
 def _solver_options(solver) -> tuple[str, dict]:
