@@ -114,6 +114,10 @@ BAD = [
     (("type: ekf", "type: mhe\n  horizon: 5\n  solver: {name: fatrop}"), "estimator.solver.name: expected"),
     (("type: ekf", "type: mhe\n  horizon: 5\n  solver: {options: {max_cpu_time: 1}}"),
      "gauss_newton takes no options"),
+    (("type: ekf", "type: mhe\n  horizon: 1000"), "estimator.horizon: the variables of the estimation window would "
+                                                  "be 2,002, more than hilo sets up without --allow-large (2,000)"),
+    (("type: ekf", "type: pf\n  particles: 1000000\n  parameters: [a1, a2, g, E, b1, b2, b1, b1, b1, b1]"),
+     "estimator.particles: the particles' values would be"),
     (("type: ekf", "type: ekf\n  parameters: [a1, zz]"), "estimator.parameters.zz: 'zz' is not a parameter"),
     (("type: ekf", "type: ekf\n  parameters: [a1]"), "estimator.P0: a diagonal weight over 3 variables needs 3"),
     (("type: ekf", "type: pf\n  particles: 1"), "estimator.particles: input should be greater than or equal to 2"),

@@ -9,6 +9,8 @@ from hilo_cli.control.base import Size, kind_of
 from hilo_cli.errors import SpecError, dotted
 
 MAX_TRAJECTORY_VALUES = 20_000_000  # numbers in trajectory.csv (about 400 MB of text)
+MAX_MHE_VARIABLES = 2_000  # a window's variables: its dense Gauss-Newton matrix (32 MB) is factored each iteration
+MAX_PARTICLE_VALUES = 10_000_000  # particles x estimated names (80 MB a copy; a step makes a few)
 
 
 def simulation_sizes(problem) -> list[Size]:
@@ -18,11 +20,24 @@ def simulation_sizes(problem) -> list[Size]:
                  ("simulation", "steps"))]
 
 
+def estimator_sizes(problem) -> list[Size]:
+    est = problem.spec.estimator
+    if est is None:
+        return []
+    n = problem.model.nx + len(est.parameters)
+    if est.type == "mhe":
+        return [Size("the variables of the estimation window", (est.horizon + 1) * n, MAX_MHE_VARIABLES,
+                     ("estimator", "horizon"))]
+    if est.type == "pf":
+        return [Size("the particles' values", est.particles * n, MAX_PARTICLE_VALUES, ("estimator", "particles"))]
+    return []
+
+
 def check_sizes(problem, allow_large: bool = False, more: list[Size] | None = None) -> None:
     """SpecError for the first size beyond its limit, unless ``allow_large``."""
     if allow_large:
         return
-    sizes = simulation_sizes(problem) + list(more or [])
+    sizes = simulation_sizes(problem) + estimator_sizes(problem) + list(more or [])
     if problem.spec.controller is not None:
         sizes += kind_of(problem.spec.controller).sizes(problem)
     for s in sizes:
