@@ -113,6 +113,9 @@ def test_mhe_reaction_stays_nonnegative_and_ends_at_the_truth(tmp_path):
     err = np.abs(est - truth).max(axis=1)
     assert est.min() >= 0.0 and err[-1] < 1e-5
     assert settled(err) <= 25
+    _, smoothed, _ = run(tmp_path / "smoothed", PROBLEMS / "mhe_reaction.yaml", "estimator.arrival=smoothed")
+    err = np.abs(smoothed - truth).max(axis=1)
+    assert smoothed.min() >= 0.0 and err[-1] < 1e-5 and settled(err) <= 30
     truth_e, ekf, _ = run(tmp_path / "ekf", PROBLEMS / "mhe_reaction_ekf.yaml")
     assert np.array_equal(truth, truth_e)
     assert ekf.min() < -0.1 and np.abs(ekf - truth_e).max(axis=1)[-1] > 0.01

@@ -9,6 +9,10 @@ and the measurements y_{k-N} .. y_k, the newest included; its cost is
 with the arrival cost on the window's first state. The process noise is the gap between a state and the
 prediction from the one before (no equality constraints: multiple shooting with penalized defects), so bounds
 on states are bounds on variables. The arrival cost is one of
+- ``smoothed`` (default): xbar is the previous window's estimate of the new first state and W the inverse of a
+  covariance carried by the EKF's recursion (update with the leaving measurement, prediction), linearized at
+  the window's estimates: robust where an EKF is not (Rawlings and Mayne's reaction), not the Kalman filter
+  exactly in the linear case (the window's measurements count in xbar and again in the window);
 - ``ekf``: a Kalman filter that runs N samples behind, on the measurements that leave the window, gives xbar
   (its prediction, projected onto the bounds) and W (the inverse of its covariance). On a linear-Gaussian model
   without active bounds the estimate then equals the Kalman filter's exactly;
@@ -32,12 +36,22 @@ from hilo_cli.estimation.kalman import KalmanFilter, _checked_cov
 from hilo_cli.estimation.system import EstimationSystem
 from hilo_cli.spec.solver_options import CASADI_NLP
 
-ARRIVAL_COSTS = ("ekf", "fixed", "none")
+ARRIVAL_COSTS = ("ekf", "smoothed", "fixed", "none")
 
 
 def _root_inverse(M: np.ndarray) -> np.ndarray:
     """L with L'L = M^-1, for a positive definite M (whitens a residual of covariance M)."""
     return np.linalg.cholesky(np.linalg.inv(M)).T
+
+
+def _ekf_step(s: EstimationSystem, P, x, y, um, ua, p, t, Q, R) -> np.ndarray:
+    """P after the EKF's update with y and prediction over one step, both linearized at x."""
+    H = s.hH(x, um, p, t)[1].reshape(s.ny, s.nx)
+    K = np.linalg.solve(H @ P @ H.T + R, H @ P).T
+    I_KH = np.eye(s.nx) - K @ H
+    P = I_KH @ P @ I_KH.T + K @ R @ K.T
+    A = s.fA(x, ua, p, t)[1].reshape(s.nx, s.nx)
+    return A @ P @ A.T + Q
 
 
 class _Window:
@@ -68,7 +82,7 @@ class MovingHorizonEstimator:
     the prediction and A P A' + Q); ``innovation`` and ``S``: the newest measurement's residual against the
     prediction and its covariance H P H' + R (for NIS)."""
 
-    def __init__(self, system: EstimationSystem, x0, P0, Q, R, horizon: int, arrival: str = "ekf",
+    def __init__(self, system: EstimationSystem, x0, P0, Q, R, horizon: int, arrival: str = "smoothed",
                  lb=None, ub=None, p=None, solver=None):
         if horizon < 1:
             raise ValueError(f"the horizon is at least 1 interval, got {horizon}")
@@ -89,6 +103,7 @@ class MovingHorizonEstimator:
         self.xbar, self.Lw = self._project(self.x0), self._arrival_weight(self.P0)
         self.iterations = 0
         self.lagged = KalmanFilter(s, self.x0, self.P0, self.Q, self.R, p=self.p) if arrival == "ekf" else None
+        self._Pa = self.P0.copy()  # the arrival covariance of `smoothed`
         self.X = np.tile(self._project(self.x0)[:, None], (1, N + 1))
         self.failures, self.iterations, self.success = 0, 0, True
         self._build(solver)
@@ -144,16 +159,16 @@ class MovingHorizonEstimator:
         """The measurement y at t (u: the input held then): the window moves on by one and is solved."""
         d, s = self.window, self.sys
         # the innovation of the prediction and its covariance (the Kalman filter's in the linear case): for NIS
-        at = (self.x, np.asarray(u, dtype=float).ravel(), self.p, t)
-        H = np.asarray(s.H(*at))
-        self.innovation = np.asarray(y, dtype=float).ravel() - np.asarray(s.h(*at)).ravel()
+        yhat, H = s.hH(self.x, u, self.p, t)
+        H = H.reshape(s.ny, s.nx)
+        self.innovation = np.asarray(y, dtype=float).ravel() - yhat
         self.S = H @ self.P @ H.T + self.R
         if d.full:  # the oldest stage leaves the window: its data go into the arrival cost of the next one
             self._slide(*d.oldest())
         d.push(np.asarray(y, dtype=float).ravel(), np.asarray(u, dtype=float).ravel(), t)
         X = self.X
         X[:, :-1] = X[:, 1:]  # the previous solution shifted, the newest state its prediction
-        X[:, -1] = self._project(np.asarray(s.f(X[:, -2], d.pending, self.p, d.T[-2])).ravel())
+        X[:, -1] = self._project(s.fA(X[:, -2], d.pending, self.p, d.T[-2])[0])
         if not d.full:
             X[:, ~d.active.astype(bool)] = self.xbar[:, None]
         w, JtJ = self._solve(X.ravel(order="F"), self._parameters())
@@ -170,8 +185,11 @@ class MovingHorizonEstimator:
                 pass
 
     def _slide(self, y, um, ua, t: float) -> None:
-        if self.arrival == "fixed":
+        if self.arrival in ("fixed", "smoothed"):
             self.xbar = self._project(self.X[:, 1])
+        if self.arrival == "smoothed":  # the covariance by the EKF's recursion, linearized at the estimate
+            self._Pa = _ekf_step(self.sys, self._Pa, self.X[:, 0], y, um, ua, self.p, t, self.Q, self.R)
+            self.Lw = _root_inverse(self._Pa)
         elif self.arrival == "ekf":
             self.lagged.update(y, um, t)
             self.lagged.predict(ua, t)
@@ -196,9 +214,8 @@ class MovingHorizonEstimator:
     def predict(self, u, t: float = 0.0) -> None:
         """Records the input applied from the newest measurement on, and predicts x to the next sample."""
         self.window.pending = np.asarray(u, dtype=float).ravel().copy()
-        at = (self.x, self.window.pending, self.p, t)
-        A = np.asarray(self.sys.A(*at))
-        self.x = np.asarray(self.sys.f(*at)).ravel()
+        self.x, A = self.sys.fA(self.x, self.window.pending, self.p, t)
+        A = A.reshape(self.sys.nx, self.sys.nx)
         self.P = A @ self.P @ A.T + self.Q  # the prediction's covariance (NaN stays NaN)
 
 

@@ -56,6 +56,9 @@ class EstimationSystem:
         self.h = ca.Function("h", [x, u, p, t], [y])
         self.H = ca.Function("H", [x, u, p, t], [ca.jacobian(y, x)])
         self.D = ca.Function("D", [x, u, p, t], [ca.jacobian(y, u)])
+        # f with A and h with H at one point, through buffers (per-sample calls of MHE)
+        self.fA = Buffered(ca.Function("fA", [x, u, p, t], [xn, ca.densify(ca.jacobian(xn, x))]))
+        self.hH = Buffered(ca.Function("hH", [x, u, p, t], [y, ca.densify(ca.jacobian(y, x))]))
         self._maps: dict = {}
 
     def initial(self, x0_states, p_values=None) -> np.ndarray:

@@ -132,11 +132,13 @@ class Mhe(_Estimator):
     type: Literal["mhe"] = Field(description="mhe: moving horizon estimation.")
     horizon: int = Field(ge=1, le=MAX_HORIZON, description="Number of sampling intervals in the window (it holds "
                                                            "horizon + 1 measurements, the newest included).")
-    arrival: Literal["ekf", "fixed", "none"] = Field("ekf", description="The arrival cost: ekf (the mean and "
-                                                     "covariance of an extended Kalman filter run on the "
-                                                     "measurements that leave the window), fixed (weight P0^-1 "
-                                                     "on the previous estimate of the window's first state) or "
-                                                     "none. Default: ekf.")
+    arrival: Literal["smoothed", "ekf", "fixed", "none"] = Field(
+        "smoothed", description="The arrival cost: smoothed (the previous window's estimate of the new first "
+                                "state, weighted by the inverse of a covariance that the EKF's recursion carries "
+                                "along the estimates; robust on nonlinear models), ekf (the mean and covariance of "
+                                "an extended Kalman filter run on the measurements that leave the window: the "
+                                "Kalman filter exactly on a linear model), fixed (weight P0^-1 on the previous "
+                                "estimate of the window's first state) or none. Default: smoothed.")
     bounds: dict[Name, Bound] = Field(default_factory=dict, description="Bounds on states and estimated "
                                       "parameters by name, e.g. {cA: {min: 0}}. Default: none.")
     solver: MheSolver = Field(default_factory=MheSolver, description="The solver of the "
