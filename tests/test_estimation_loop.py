@@ -99,11 +99,16 @@ def test_noise_is_reproducible_by_seed(tmp_path):
 
 
 BAD = [
-    (("P0: [0.25, 0.25]", "P0: [0.25, -0.25]"), "estimator.P0: a weight matrix must be positive semidefinite"),
+    (("P0: [0.25, 0.25]", "P0: [0.25, -0.25]"), "estimator.P0: a covariance matrix must be positive semidefinite"),
     (("P0: [0.25, 0.25]", "P0: [0.25, 0]"), "estimator.P0: P0 must be positive definite"),
-    (("Q: [1.0e-6, 1.0e-7]", "Q: [1.0e-6, 1.0e-7, 1.0]"), "estimator.Q: a diagonal weight over 2 variables needs 2"),
-    (("R: 1.0e-4", "R: [[1, 0], [0, 1]]"), "estimator.R: the weight must be 1x1, got 2x2"),
+    (("Q: [1.0e-6, 1.0e-7]", "Q: [1.0e-6, 1.0e-7, 1.0]"), "estimator.Q: a diagonal covariance over 2 variables needs 2"),
+    (("R: 1.0e-4", "R: [[1, 0], [0, 1]]"), "estimator.R: the covariance must be 1x1, got 2x2"),
     (("type: ekf", "type: ekf\n  measurements: [z]"), "estimator.measurements.z: 'z' is not an output of the model"),
+    (("type: ekf", "type: ekf\n  measurements: []"), "estimator.measurements: no measurements"),
+    (("type: ekf", "type: ekf\n  measurements: [y, y]"), "estimator.measurements[1]: 'y' is listed twice"),
+    (("P0: [0.25, 0.25]", "P0: 1.0e+308"), "estimator.P0: P0 has an entry of 1e+308; covariances here are at most"),
+    (("type: ekf", "type: mhe\n  horizon: 5\n  bounds: {x1: {min: 0.5}}"),
+     "estimator.x0.x1: the guess of 'x1' (0) lies outside its bounds [0.5, inf]"),
     (("type: ekf", "type: kalman"), "estimator.type: unknown estimator type 'kalman'; expected one of kf, ekf, ukf, "
                                     "pf, mhe"),
     (("type: ekf", "type: mhe\n  horizon: 0"), "estimator.horizon: input should be greater than or equal to 1"),
@@ -119,7 +124,7 @@ BAD = [
     (("type: ekf", "type: pf\n  particles: 1000000\n  parameters: [a1, a2, g, E, b1, b2, b1, b1, b1, b1]"),
      "estimator.particles: the particles' values would be"),
     (("type: ekf", "type: ekf\n  parameters: [a1, zz]"), "estimator.parameters.zz: 'zz' is not a parameter"),
-    (("type: ekf", "type: ekf\n  parameters: [a1]"), "estimator.P0: a diagonal weight over 3 variables needs 3"),
+    (("type: ekf", "type: ekf\n  parameters: [a1]"), "estimator.P0: a diagonal covariance over 3 variables needs 3"),
     (("type: ekf", "type: pf\n  particles: 1"), "estimator.particles: input should be greater than or equal to 2"),
     (("x0: {x1: 0, x2: 0}", "x0: {x1: 0, x3: 0}"), "estimator.x0.x3: 'x3' is not a state or estimated parameter"),
     (("measurement: {y: 0.01}", "measurement: {w: 0.01}"), "simulation.noise.measurement.w: 'w' is not a measured"),
@@ -214,3 +219,32 @@ simulation:
     lines = r.output.strip().splitlines()
     assert r.exit_code == 2 and len(lines) == 1 and re.match(r"error: .*s\.yaml:\d+:\d+: ", lines[0])
     assert "simulation.noise.process_covariance: give process or process_covariance, not both" in lines[0]
+
+
+def test_an_estimator_that_fails_fails_the_run(tmp_path):
+    """A non-finite estimate ends the run (status estimator_failure, exit 1, the steps before kept); moving
+    horizon windows left unsolved (an iteration limit of 1) are counted and make the run unsuccessful."""
+    tank = """hilo: 1
+name: tank
+model:
+  dt: 0.5
+  states: {h: {}}
+  inputs: {q: {}}
+  equations: |
+    dh/dt = q - 0.2*sqrt(h)
+  outputs: {level: {expr: h}}
+  x0: {h: 1.0}
+estimator: {type: kf, x0: {h: -0.5}, P0: 0.1, Q: 1.0e-6, R: 1.0e-4}
+simulation: {steps: 20, inputs: {q: 0.2}}
+"""
+    (tmp_path / "nan.yaml").write_text(tank)  # linearized at a guess under the square root: NaN
+    r = cli("run", tmp_path / "nan.yaml", "--out", tmp_path / "o1", "--no-plots")
+    assert r.exit_code == 1 and "the estimate is not finite at step 1" in r.output, r.output
+    s = json.loads((tmp_path / "o1" / "summary.json").read_text())
+    assert s["status"] == "estimator_failure" and s["success"] is False and s["steps_completed"] == 1
+    (tmp_path / "lim.yaml").write_text(SPEC.replace("type: ekf", "type: mhe\n  horizon: 5\n  solver: {name: ipopt, "
+                                                                 "max_iter: 1}"))
+    r = cli("run", tmp_path / "lim.yaml", "--out", tmp_path / "o2", "--no-plots")
+    assert r.exit_code == 1, r.output
+    s = json.loads((tmp_path / "o2" / "summary.json").read_text())
+    assert s["success"] is False and s["estimation"]["failures"] > 0

@@ -57,6 +57,10 @@ def command(spec: Path = typer.Argument(..., help="The spec file; its estimator:
     if rep.status != "completed":
         typer.echo(f"failed: {rep.message}; the rows done are in {out_dir}", err=True)
         raise typer.Exit(EXIT_RUN_FAILED)
+    if rep.failures:
+        typer.echo(f"failed: the estimator failed at {rep.failures} of {rep.rows} rows (a moving horizon window "
+                   f"not solved; its estimate kept); results in {out_dir}", err=True)
+        raise typer.Exit(EXIT_RUN_FAILED)
     if not quiet:
         typer.echo(_line(problem, summ, out_dir))
 

@@ -36,19 +36,23 @@ def nis(estimator) -> float | None:
 
 
 def chi2_band(values, dof: int) -> dict:
-    """The average of the finite ``values`` (each chi-square with ``dof`` degrees of freedom for a consistent
-    estimator) and its two-sided 95% bounds; average and bounds None without values."""
+    """The average of ``values`` (each chi-square with ``dof`` degrees of freedom for a consistent estimator)
+    over the steps that have one, and its two-sided 95% bounds; ``not_finite`` counts the steps whose value is
+    infinite or missing (a singular or unknown covariance, a diverged estimate): with any, the estimator is not
+    called consistent (inside_95 false)."""
     from scipy.stats import chi2
 
     v = np.asarray(values, dtype=float)
+    bad = int(np.sum(~np.isfinite(v)))
     v = v[np.isfinite(v)]
     K = len(v)
     if K == 0:
-        return {"average": None, "lower_95": None, "upper_95": None, "inside_95": None, "steps": 0, "dof": dof}
+        return {"average": None, "lower_95": None, "upper_95": None, "inside_95": None if not bad else False,
+                "steps": 0, "not_finite": bad, "dof": dof}
     avg = float(v.mean())
     lo, hi = float(chi2.ppf(0.025, K * dof) / K), float(chi2.ppf(0.975, K * dof) / K)
-    return {"average": avg, "lower_95": lo, "upper_95": hi, "inside_95": bool(lo <= avg <= hi), "steps": K,
-            "dof": dof}
+    return {"average": avg, "lower_95": lo, "upper_95": hi, "inside_95": bool(lo <= avg <= hi) and not bad,
+            "steps": K, "not_finite": bad, "dof": dof}
 
 
 def step_columns(estimator, truth) -> dict:

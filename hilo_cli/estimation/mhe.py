@@ -40,8 +40,27 @@ ARRIVAL_COSTS = ("ekf", "smoothed", "fixed", "none")
 
 
 def _root_inverse(M: np.ndarray) -> np.ndarray:
-    """L with L'L = M^-1, for a positive definite M (whitens a residual of covariance M)."""
-    return np.linalg.cholesky(np.linalg.inv(M)).T
+    """L with L'L = M^-1 for a symmetric positive definite M (whitens a residual of covariance M), through the
+    eigen-decomposition, which holds where an explicit inverse would overflow or a Cholesky factor fail."""
+    lam, V = np.linalg.eigh(0.5 * (M + M.T))
+    lam = np.maximum(lam, np.max(lam) * 1e-300 if np.max(lam) > 0 else 1e-300)
+    return (V / np.sqrt(lam)).T
+
+
+def _last_block_inverse(JtJ: np.ndarray, n: int) -> np.ndarray:
+    """The last n x n block of (J'J)^-1; NaN where J'J is singular to working precision (the window does not
+    observe some variable: its covariance is unknown, not zero)."""
+    try:
+        L = np.linalg.cholesky(JtJ)
+    except np.linalg.LinAlgError:
+        return np.full((n, n), np.nan)
+    d = np.diag(L)
+    if d.min() <= 1e-7 * d.max():  # condition number of J'J above about 1e14
+        return np.full((n, n), np.nan)
+    E = np.zeros((len(JtJ), n))
+    E[-n:] = np.eye(n)
+    Z = np.linalg.solve(L, E)  # (J'J)^-1 = L^-T L^-1: its last block is Z'Z
+    return Z.T @ Z
 
 
 def _ekf_step(s: EstimationSystem, P, x, y, um, ua, p, t, Q, R) -> np.ndarray:
@@ -97,7 +116,7 @@ class MovingHorizonEstimator:
         self.p = s.model.p_values.copy() if p is None else np.asarray(p, dtype=float)
         self.lb = np.full(n, -np.inf) if lb is None else np.asarray(lb, dtype=float)
         self.ub = np.full(n, np.inf) if ub is None else np.asarray(ub, dtype=float)
-        self.x, self.P = self.x0.copy(), self.P0.copy()
+        self.x, self.P = self._project(self.x0), self.P0.copy()
         self.innovation, self.S = np.zeros(s.ny), self.R.copy()
         self.window = _Window(s, N)
         self.xbar, self.Lw = self._project(self.x0), self._arrival_weight(self.P0)
@@ -176,13 +195,7 @@ class MovingHorizonEstimator:
         self.x = self.X[:, -1].copy()
         self.P = np.full((s.nx, s.nx), np.nan)
         if JtJ is not None:
-            E = np.zeros((len(w), s.nx))
-            E[-s.nx:] = np.eye(s.nx)
-            try:
-                P = np.linalg.solve(JtJ, E)[-s.nx:]
-                self.P = 0.5 * (P + P.T)
-            except np.linalg.LinAlgError:  # the window does not observe the state (no arrival cost, few data)
-                pass
+            self.P = _last_block_inverse(JtJ, s.nx)
 
     def _slide(self, y, um, ua, t: float) -> None:
         if self.arrival in ("fixed", "smoothed"):

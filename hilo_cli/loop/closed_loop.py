@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 from hilo_cli.control.base import SolveInfo, build_controller, solver_message
+from hilo_cli.errors import HiloError
 from hilo_cli.loop.estimate import Sensors
 from hilo_cli.loop.inputs import input_schedule
 from hilo_cli.loop.problem import Problem
@@ -31,12 +32,13 @@ class LoopResult:
     extra: dict = field(default_factory=dict)  # controller values per step (path variable, slack, PID error)
     infos: list = field(default_factory=list)  # SolveInfo per step (empty without a controller)
     steps_requested: int = 0
-    status: str = "completed"  # completed | interrupted | solver_failure | simulation_failure
+    status: str = "completed"  # completed | interrupted | solver_failure | simulation_failure | estimator_failure
     message: str = ""
     setup_time: float = 0.0
     stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM)
     model_error: np.ndarray | None = None  # steps x nx: plant's x_{k+1} minus the model's prediction from x_k, u_k
     estimator_times: np.ndarray | None = None  # per step: the estimator's update and prediction, seconds
+    estimator_failures: int = 0  # steps whose estimator failed (an unsolved window; its estimate was used)
 
     @property
     def steps(self) -> int:
@@ -44,7 +46,7 @@ class LoopResult:
 
     @property
     def success(self) -> bool:
-        return self.status == "completed" and all(i.success for i in self.infos)
+        return self.status == "completed" and all(i.success for i in self.infos) and not self.estimator_failures
 
 
 def _reference_fn(problem: Problem):
@@ -192,7 +194,11 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     try:
         for k in range(sim.steps if status == "completed" else 0):
             info = None
-            x_seen = x if sensors is None else sensors.estimate(plant, x, u_prev, t, trace, k)
+            try:
+                x_seen = x if sensors is None else sensors.estimate(plant, x, u_prev, t, trace, k)
+            except HiloError as e:  # a non-finite estimate, the particles lost
+                status, message = "estimator_failure", str(e)
+                break
             if controller is not None:
                 u, info = controller.solve(x_seen, t, z)
                 trace.infos.append(info)
@@ -242,6 +248,9 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     y_last = plant.output(np.array(trace.X[n]), trace.U[-1] if n else u_idle, t)
     stopped_by = stop.signal or (signal.SIGINT if status == "interrupted" else None)
     times = np.array(sensors.times[:n]) if sensors is not None and sensors.est is not None else None
+    failures = sensors.failures if sensors is not None else 0
+    if failures and status == "completed":
+        message = f"the estimator failed at {failures} of {n} steps (a moving horizon window not solved)"
     return trace.result(m, y_last, ref_names, steps_requested=sim.steps, status=status, message=message,
                         setup_time=setup, stop_signal=stopped_by, model_error=meter.result(n, m.nx),
-                        estimator_times=times)
+                        estimator_times=times, estimator_failures=failures)

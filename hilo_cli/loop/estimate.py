@@ -7,10 +7,14 @@ import time
 
 import numpy as np
 
-from hilo_cli.errors import SpecError, dotted
+from hilo_cli.errors import HiloError, SpecError, dotted
 from hilo_cli.estimation.consistency import step_columns
 from hilo_cli.loop.estimators import build_estimator, check_names
 from hilo_cli.model.matrices import weight_matrix
+
+
+class EstimatorFailed(HiloError):
+    """The estimate is not finite (exit 1: the run ends there, its steps kept)."""
 
 
 class PlantNoise:
@@ -38,7 +42,7 @@ class PlantNoise:
             if by_name:
                 raise SpecError(f"give {group} or {group}_covariance, not both", smap.locate(where, key=True),
                                 dotted(where))
-            M = weight_matrix(cov, len(names), smap, where, problem.files)
+            M = weight_matrix(cov, len(names), smap, where, problem.files, what="covariance")
             lam, V = np.linalg.eigh(M)
             return np.zeros(len(names)), V * np.sqrt(np.maximum(lam, 0.0))
         check_names(by_name, names, what, smap, path + (group,))
@@ -70,6 +74,7 @@ class Sensors:
         self.index = [list(m.outputs).index(n) for n in self.measured]
         self.noise = PlantNoise(problem, self.measured)
         self.times: list[float] = []
+        self.failures = 0  # steps whose estimator reported a failure (an unsolved window), the estimate kept
 
     @classmethod
     def of(cls, problem):
@@ -89,6 +94,10 @@ class Sensors:
             start = time.perf_counter()
             self.est.update(y, u_prev, t)
             self.times.append(time.perf_counter() - start)
+            if not np.all(np.isfinite(self.est.x)):
+                raise EstimatorFailed(f"the estimate is not finite at step {k} (t = {t:g})")
+            if not getattr(self.est, "success", True):  # a moving horizon window that was not solved
+                self.failures += 1
             std = np.sqrt(np.maximum(np.diag(self.est.P), 0.0))
             cols.update({f"est_{s}": v for s, v in zip(self.states, self.est.x)})
             cols.update({f"std_{s}": v for s, v in zip(self.states, std)})

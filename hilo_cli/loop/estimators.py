@@ -29,9 +29,22 @@ def check_names(given, known: list[str], what: str, smap, path: tuple) -> None:
                             hint=suggest(name, known) or f"expected one of: {', '.join(known) or 'none'}")
 
 
+def _once(names: list[str], smap, path: tuple) -> None:
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise SpecError(f"'{name}' is listed twice", smap.locate(path + (i,)), dotted(path + (i,)))
+
+
+MAX_VARIANCE = 1e100  # beyond it a filter's arithmetic (Cholesky factors, inverses) overflows
+
+
 def _covariance(raw, n: int, name: str, problem, definite: bool) -> np.ndarray:
     path = ("estimator", name)
-    M = weight_matrix(raw, n, problem.smap, path, problem.files)
+    M = weight_matrix(raw, n, problem.smap, path, problem.files, what="covariance")
+    if np.abs(M).max() > MAX_VARIANCE:
+        raise SpecError(f"{name} has an entry of {np.abs(M).max():.3g}; covariances here are at most "
+                        f"{MAX_VARIANCE:.0e}", problem.smap.locate(path), dotted(path),
+                        hint="a vague guess needs a large variance, not an astronomical one")
     if definite and np.min(np.linalg.eigvalsh(M)) <= 0:
         raise SpecError(f"{name} must be positive definite (its smallest eigenvalue is "
                         f"{np.min(np.linalg.eigvalsh(M)):.3g})", problem.smap.locate(path), dotted(path),
@@ -48,15 +61,17 @@ def build_estimator(problem):
 
     m, smap = problem.model, problem.smap
     if est.measurements is not None:
-        check_names(est.measurements, list(m.outputs), "an output of the model", smap, ("estimator", "measurements"))
+        where = ("estimator", "measurements")
+        if not est.measurements:
+            raise SpecError("no measurements: an estimator needs at least one", smap.locate(where), dotted(where),
+                            hint=f"outputs: {', '.join(m.outputs) or 'none'}")
+        check_names(est.measurements, list(m.outputs), "an output of the model", smap, where)
+        _once(est.measurements, smap, where)
     elif not m.outputs:
         raise SpecError("the model has no outputs to measure", smap.locate(("estimator",)), "estimator",
                         hint="declare model.outputs (what the sensors give)")
     check_names(est.parameters, list(m.parameters), "a parameter of the model", smap, ("estimator", "parameters"))
-    for i, name in enumerate(est.parameters):
-        if name in est.parameters[:i]:
-            where = ("estimator", "parameters", i)
-            raise SpecError(f"'{name}' is listed twice", smap.locate(where), dotted(where))
+    _once(est.parameters, smap, ("estimator", "parameters"))
     system = EstimationSystem(m, est.measurements, parameters=est.parameters)
     check_names(est.x0, system.names, "a state or estimated parameter", smap, ("estimator", "x0"))
     x0 = system.initial(m.x0)
@@ -115,6 +130,12 @@ def _mhe(problem, est, system, x0, P0, Q, R):
         if lb[i] > ub[i]:
             raise SpecError(f"the bounds of '{name}' are empty (min {lb[i]:g} > max {ub[i]:g})",
                             smap.locate(path + (name,)), dotted(path + (name,)))
+        if not lb[i] <= x0[i] <= ub[i]:
+            given = name in est.x0
+            where = ("estimator", "x0", name) if given else path + (name,)
+            raise SpecError(f"the guess of '{name}' ({x0[i]:g}{'' if given else ', from model.x0'}) lies outside "
+                            f"its bounds [{lb[i]:g}, {ub[i]:g}]", smap.locate(where), dotted(where),
+                            hint="start the estimate inside the bounds")
     if est.solver.name == "fatrop":
         where = ("estimator", "solver", "name")
         raise SpecError("moving horizon estimation solves with ipopt or sqpmethod (fatrop needs dynamics as "

@@ -42,6 +42,7 @@ class Replay:
     setup_time: float = 0.0
     status: str = "completed"  # completed | estimator_failure | interrupted
     message: str = ""
+    failures: int = 0  # rows whose estimator failed (an unsolved moving horizon window; its estimate kept)
 
     @property
     def rows(self) -> int:
@@ -95,7 +96,7 @@ def replay(problem, estimator, log: Log, setup_time: float = 0.0) -> Replay:
     names = list(getattr(estimator.sys, "names", None) or problem.model.states)
     est, std, times, extra = [], [], [], {}
     u_prev = problem.model.u_rest
-    status, message = "completed", ""
+    status, message, failures = "completed", "", 0
     try:
         for k, tk in enumerate(log.t):
             start = time.perf_counter()
@@ -105,6 +106,7 @@ def replay(problem, estimator, log: Log, setup_time: float = 0.0) -> Replay:
             if not np.all(np.isfinite(x)):
                 status, message = "estimator_failure", f"the estimate is not finite at t = {tk:g} (row {k + 1})"
                 break
+            failures += 0 if getattr(estimator, "success", True) else 1
             row = step_columns(estimator, log.X[k]) if log.X is not None else {"nis": nis(estimator)}
             if hasattr(estimator, "ess"):
                 row["pf_ess"] = estimator.ess
@@ -123,4 +125,5 @@ def replay(problem, estimator, log: Log, setup_time: float = 0.0) -> Replay:
         status, message = "interrupted", f"stopped by the user after {len(est)} of {len(log.t)} rows"
     n = len(est)
     return Replay(names, np.array(est).reshape(n, len(names)), np.array(std).reshape(n, len(names)),
-                  {k: np.array(v[:n]) for k, v in extra.items()}, np.array(times[:n]), setup_time, status, message)
+                  {k: np.array(v[:n]) for k, v in extra.items()}, np.array(times[:n]), setup_time, status, message,
+                  failures)

@@ -54,22 +54,24 @@ def _shape_hint(what: str) -> str:
             "C": "C is n_outputs by n_states", "D": "D is n_outputs by n_inputs"}.get(what[:1], "")
 
 
-def weight_matrix(raw: Any, n: int, smap: SourceMap, path: tuple, files: DataFiles) -> np.ndarray:
-    """A weight over n variables: a number (times identity), a list (the diagonal) or an n-by-n matrix."""
+def weight_matrix(raw: Any, n: int, smap: SourceMap, path: tuple, files: DataFiles, what: str = "weight") -> np.ndarray:
+    """A weight (or a covariance: ``what``) over n variables: a number (times identity), a list (the diagonal)
+    or an n-by-n matrix."""
     arr = to_array(raw, smap, path, files)
     if arr.ndim == 0:
         arr = float(arr) * np.eye(n)
     elif arr.ndim == 1:
         if arr.size != n:
-            raise SpecError(f"a diagonal weight over {n} variable{'s' if n > 1 else ''} needs {n} "
+            raise SpecError(f"a diagonal {what} over {n} variable{'s' if n > 1 else ''} needs {n} "
                             f"entr{'ies' if n > 1 else 'y'}, got {arr.size}", smap.locate(path), dotted(path))
         arr = np.diag(arr)
     if arr.shape != (n, n):
-        raise SpecError(f"the weight must be {n}x{n}, got {arr.shape[0]}x{arr.shape[1]}", smap.locate(path),
+        raise SpecError(f"the {what} must be {n}x{n}, got {arr.shape[0]}x{arr.shape[1]}", smap.locate(path),
                         dotted(path))
     if not np.allclose(arr, arr.T):
-        raise SpecError("a weight matrix must be symmetric", smap.locate(path), dotted(path))
+        raise SpecError(f"a {what} matrix must be symmetric", smap.locate(path), dotted(path))
     if np.min(np.linalg.eigvalsh(arr)) < -1e-12:
-        raise SpecError("a weight matrix must be positive semidefinite", smap.locate(path), dotted(path),
-                        hint="negative weights reward deviation from the reference")
+        raise SpecError(f"a {what} matrix must be positive semidefinite", smap.locate(path), dotted(path),
+                        hint="negative weights reward deviation from the reference" if what == "weight" else
+                        "a variance is >= 0, and a covariance at most the product of the standard deviations")
     return arr

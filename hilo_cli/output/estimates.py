@@ -48,6 +48,7 @@ def estimate_summary(problem, log: Log, rep: Replay, measured: list[str]) -> dic
     block = estimation_block(est.type, m.states, E, S, rep.extra.get("nees"), rep.extra.get("nis"), len(measured),
                              rep.times)
     block["time_per_step_s"]["total"] = json_number(rep.times.sum()) if rep.times.size else None
+    block["failures"] = rep.failures
     return {
         "name": problem.spec.name,
         "spec": str(problem.path),
@@ -56,7 +57,7 @@ def estimate_summary(problem, log: Log, rep: Replay, measured: list[str]) -> dic
         "data_sha256": hashlib.sha256(log.file.full.read_bytes()).hexdigest(),
         "versions": package_versions(),
         "status": rep.status,
-        "success": rep.status == "completed",
+        "success": rep.status == "completed" and not rep.failures,
         "message": rep.message,
         "rows": len(log.t),
         "rows_estimated": rep.rows,

@@ -81,8 +81,10 @@ def _estimation(problem: Problem, res: LoopResult) -> dict | None:
     E = np.column_stack([res.extra[f"est_{s}"] for s in states]) - res.X[:res.steps]
     S = np.column_stack([res.extra[f"std_{s}"] for s in states])
     ny = len(est.measurements if est.measurements is not None else problem.model.outputs)
-    return estimation_block(est.type, states, E, S, res.extra.get("nees"), res.extra.get("nis"), ny,
-                            res.estimator_times)
+    block = estimation_block(est.type, states, E, S, res.extra.get("nees"), res.extra.get("nis"), ny,
+                             res.estimator_times)
+    block["failures"] = res.estimator_failures
+    return block
 
 
 def estimation_block(kind: str, states: list[str], E, S, nees=None, nis=None, ny: int = 0, times=None) -> dict:
