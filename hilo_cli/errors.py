@@ -97,6 +97,15 @@ class SpecErrors(SpecError):
         return "\n".join(e.format() for e in self.errors)
 
 
+def rebase(e: SpecError, root: str, prefix: str) -> SpecError:
+    """``e`` (and each of SpecErrors) with its dotted path under ``root`` moved under ``prefix``: the errors of
+    a section that builders address by another root (a teacher's controller, built as 'controller')."""
+    for err in (e.errors if isinstance(e, SpecErrors) else [e]):
+        if err.path and (err.path == root or err.path.startswith(root + ".") or err.path.startswith(root + "[")):
+            err.path = prefix + err.path[len(root):]
+    return e
+
+
 class ParseError(HiloError, ValueError):
     """An error at a character offset inside an equation string."""
 

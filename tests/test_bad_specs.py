@@ -50,7 +50,7 @@ CASES = [
     ("syntax_unclosed_flow.yaml", "6:3", "YAML syntax error"),
     ("tab_indent.yaml", "4:1", "YAML syntax error"),
     ("terminal_uses_input.yaml", "14:7", "a terminal cost cannot depend on inputs"),
-    ("unknown_controller_type.yaml", "11:9", "unknown controller type 'mpc'; expected one of nmpc, lmpc, lqr, pid (hint: did you mean 'nmpc'?)"),
+    ("unknown_controller_type.yaml", "11:9", "unknown controller type 'mpc'; expected one of nmpc, lmpc, lqr, pid, learned (hint: did you mean 'nmpc'?)"),
     ("unknown_cost_var.yaml", "13:13", "unknown variable 'vv' (hint: did you mean 'v'?)"),
     ("unknown_function.yaml", "8:13", "unknown function 'sinn' (hint: did you mean 'sin'?)"),
     ("unknown_name_in_equation.yaml", "9:13", "unknown name 'acc'"),

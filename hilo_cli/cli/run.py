@@ -41,13 +41,15 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     if problem.spec.learned:
         problem = with_learned(problem, out_dir, quiet, retrain)
 
-    def learned(plots_too: bool):
+    def learned(plots_too: bool, comparison=None):
         if not problem.trained:
             return None
         from hilo_cli.output.learning import write_learning
 
         def more(folder, summ):
             summ["learned"] = write_learning(folder, problem, problem.trained, plots_too)
+            if comparison is not None:
+                summ["comparison"] = comparison
         return more
 
     def save(partial):
@@ -55,7 +57,10 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
 
     kw = {"checkpoint": save, "checkpoint_every": checkpoint} if checkpoint > 0 else {}
     res = _loop(problem, quiet, kw)
-    summ = write_results(problem, res, out_dir, plots=plots, more=learned(plots))
+    from hilo_cli.loop.compare import compare_with_teacher
+
+    comparison = compare_with_teacher(problem, res) if res.steps else None
+    summ = write_results(problem, res, out_dir, plots=plots, more=learned(plots, comparison))
     if "plot_error" in summ:
         typer.echo(f"warning: the plots failed ({summ['plot_error']}); the data files are written", err=True)
     if res.status == "interrupted":

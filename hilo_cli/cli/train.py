@@ -21,13 +21,15 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
             allow_large: bool = LargeOption,
             retrain: bool = typer.Option(False, "--retrain", help="Train even what is up to date."),
             quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress and no summary lines."),
-            plots: bool = typer.Option(True, "--plots/--no-plots", help="Write loss.png and parity.png.")) -> None:
+            plots: bool = typer.Option(True, "--plots/--no-plots", help="Write loss.png and parity.png."),
+            onnx: bool = typer.Option(False, "--onnx", help="Also write each network as learning/<name>/model.onnx "
+                                                             "(scalers included: raw inputs to raw outputs).")) -> None:
     """Train the learned components of a spec.
 
-    Writes learning/<name>/ (weights.npz, card.json, data.csv when generated, loss.png, parity.png) and
-    learning/summary.json into results/<name>/ (or --out); the results of an earlier run there stay. A
-    component whose data and settings are those of the artefact already there is reused, not trained again;
-    `hilo run` into the same folder reuses them too."""
+    Writes learning/<name>/ (weights.npz, card.json, data.csv when generated, loss.png, parity.png; model.onnx
+    with --onnx) and learning/summary.json into results/<name>/ (or --out); the results of an earlier run there
+    stay. A component whose data and settings are those of the artefact already there is reused, not trained
+    again; `hilo run` into the same folder reuses them too. A network read from an ONNX file is not trained."""
     from hilo_cli.loop.problem import load_problem
     from hilo_cli.output.folder import check_target, publish, staging
     from hilo_cli.output.learning import write_learning
@@ -42,7 +44,12 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     try:
         _keep_earlier(out_dir, tmp)
         learned = write_learning(tmp, problem, problem.trained, plots)
+        if onnx:
+            _export_onnx(tmp, problem, learned)
+        learned.update({name: {"type": "ann", "onnx": comp.onnx, "trained_because": None}
+                        for name, comp in problem.spec.learned.items() if getattr(comp, "onnx", None)})
         summary = {"spec": problem.spec.name, "spec_sha256": problem.sha256, "learned": learned}
+        (tmp / "learning").mkdir(exist_ok=True)  # empty when every network is read from ONNX
         (tmp / "learning" / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
         publish(tmp, out_dir)
     except BaseException:
@@ -51,6 +58,26 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     if not quiet:
         typer.echo(f"{problem.spec.name}: {len(learned)} component{'s' if len(learned) != 1 else ''} -> "
                    f"{out_dir / 'learning'}")
+
+
+def _export_onnx(folder: Path, problem, learned: dict) -> None:
+    """learning/<name>/model.onnx of every trained network (learning/onnx_export.py)."""
+    from hilo_cli.errors import HiloError
+    from hilo_cli.learning.ann import Network
+
+    try:
+        import onnx  # noqa: F401
+
+        from hilo_cli.learning.onnx_export import network_onnx
+    except ImportError:
+        raise HiloError("--onnx needs the onnx package: pip install -e '.[learning]'") from None
+    for name, t in problem.trained.items():
+        if t.kind != "ann":
+            continue
+        comp = problem.spec.learned[name]
+        net = Network.from_arrays(t.arrays, len(comp.inputs), len(comp.outputs), comp.layers)
+        (folder / "learning" / name / "model.onnx").write_bytes(network_onnx(net, name, comp.inputs, comp.outputs))
+        learned[name]["onnx_export"] = f"learning/{name}/model.onnx"
 
 
 def _keep_earlier(out_dir: Path, tmp: Path) -> None:

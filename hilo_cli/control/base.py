@@ -103,6 +103,7 @@ _KINDS: dict[str, type | str] = {
     "lmpc.generated": "hilo_cli.control.generated:GeneratedMPC",
     "lqr": "hilo_cli.control.lqr:LQRController",
     "pid": "hilo_cli.control.pid:PIDController",
+    "learned": "hilo_cli.control.learned:LearnedLaw",
 }
 
 

@@ -56,9 +56,13 @@ class NMPC(ControllerKind):
             "print_time": False, "expand": ctrl.solver.expand and not tr.uses_rootfinder, "error_on_fail": False,
             "ipopt": {"print_level": 0, "sb": "yes", "tol": ctrl.solver.tol, "max_iter": ctrl.solver.max_iter,
                       "bound_relax_factor": 0.0}}) if ctrl.solver.real_time_iteration else None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous solution and the path variable: the next solve starts cold, as the first."""
         self.prev = None
         self.last_solution = None
-        self.internal = model.x0[self.plant_nx:].copy()  # the path variable's current value
+        self.internal = self.model.x0[self.plant_nx:].copy()  # the path variable's current value
 
     @classmethod
     def prepare(cls, spec, smap: SourceMap, model: DynamicModel, files: DataFiles, functions: FunctionTable):

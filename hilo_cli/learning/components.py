@@ -7,6 +7,7 @@ a folder when its fingerprint (data + settings) matches; learning/artefacts.py h
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +44,16 @@ class Trained:
     parity: tuple[np.ndarray, np.ndarray] | None = None  # true and predicted outputs (validation data)
     generated: dict[str, np.ndarray] | None = None  # the generated training data, for data.csv
     extra: dict = field(default_factory=dict)
+
+
+def from_onnx(comp) -> bool:
+    """Whether the component is a network read from an ONNX file (not trained)."""
+    return getattr(comp, "onnx", None) is not None
+
+
+def trainable(learned: dict) -> dict:
+    """The components that are trained (or reused): all but the networks read from ONNX files."""
+    return {name: comp for name, comp in learned.items() if not from_onnx(comp)}
 
 
 def function_names(name: str, comp) -> list[str]:
@@ -107,18 +118,45 @@ def _stand_in(name: str, n_out: int, used: set | None) -> Callable:
     return build
 
 
-def table_entries(learned: dict, trained: dict[str, Trained] | None = None, used: set | None = None) -> list[Function]:
-    """The callables of the components: trained ones, or stand-ins of the right shape (which add the
-    component's name to ``used`` when an equation calls them)."""
+def table_entries(learned: dict, trained: dict[str, Trained] | None = None, used: set | None = None,
+                  files=None, smap: SourceMap | None = None) -> list[Function]:
+    """The callables of the components: trained ones, networks read from ONNX files (``files`` holds their
+    bytes; errors located by ``smap``), or stand-ins of the right shape (which add the component's name to
+    ``used`` when an equation calls them)."""
     out = []
     for name, comp in learned.items():
         n_in, n_out = len(comp.inputs), len(comp.outputs)
         outputs = tuple(comp.outputs) if n_out > 1 else ()
         for fname in function_names(name, comp):
             t = (trained or {}).get(name)
-            build = _caller(t.functions[fname], n_out) if t is not None else _stand_in(name, n_out, used)
+            if from_onnx(comp) and files is not None:
+                build = _caller(onnx_network(name, comp, files, smap), n_out)
+            elif t is not None:
+                build = _caller(t.functions[fname], n_out)
+            else:
+                build = _stand_in(name, n_out, used)
             out.append(Function(fname, n_in, n_in, build, outputs))
     return out
+
+
+def onnx_network(name: str, comp, files, smap: SourceMap) -> ca.Function:
+    """The network of the component's ONNX file (read by the loader), rebuilt in CasADi; a SpecError at the
+    file's name when hilo does not rebuild it."""
+    from hilo_cli.learning.onnx_tensors import OnnxError
+
+    where = ("learned", name, "onnx")
+    try:
+        return _onnx_cached(files.binary(where), name, len(comp.inputs), len(comp.outputs))
+    except OnnxError as e:
+        raise SpecError(f"{comp.onnx}: {e.message}", smap.locate(where), dotted(where), hint=e.hint) from None
+
+
+@functools.lru_cache(maxsize=4)
+def _onnx_cached(data: bytes, name: str, n_in: int, n_out: int) -> ca.Function:
+    """One rebuild per file and shape: a problem is built again once its other components are trained."""
+    from hilo_cli.learning.onnx_import import onnx_function
+
+    return onnx_function(data, name, n_in, n_out)
 
 
 def ann_functions(name: str, net: Network) -> dict[str, ca.Function]:

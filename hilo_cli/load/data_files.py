@@ -3,7 +3,8 @@
 One path resolver: a name is relative to the spec's folder and may not leave it (no absolute paths, no
 ``..`` out of it, symbolic links followed before the check). One reader for every file: CSV (comma
 separated; blank lines and lines starting with '#' skipped; a first row that is not all numbers is a header
-of column names) or NPZ (numpy's archive, read without pickle). The builders ask ``DataFiles`` for a matrix
+of column names) or NPZ (numpy's archive, read without pickle); a network's ONNX file is read as bytes (within a
+size limit), parsed by learning/onnx_import.py. The builders ask ``DataFiles`` for a matrix
 or a table by the spec path of the value that named the file; they never see a path on disk.
 """
 
@@ -23,12 +24,14 @@ from hilo_cli.load.source_map import SourceMap
 MAX_ROWS = 100_000
 MAX_FILE_BYTES = 50_000_000
 MAX_NUMBERS = 10_000_000  # in one file, after decompression (an NPZ may be compressed)
+MAX_BINARY_BYTES = 50_000_000  # a file read as bytes (an ONNX graph: 6 million float64 weights)
 
 
 @dataclass(frozen=True)
 class DataRef:
     """A file named in a spec: ``path`` is the spec path of the value ({file: ...} or {table: ...}), ``name`` the
-    file as written, at ``path + (key,)``; ``kind`` is 'matrix' (numbers only) or 'table' (a header row)."""
+    file as written, at ``path + (key,)``; ``kind`` is 'matrix' (numbers only), 'table' (a header row) or
+    'binary' (its bytes, for the one who reads them: a network's ONNX graph)."""
 
     path: tuple
     key: str
@@ -181,6 +184,21 @@ def _read_npz(full: Path, ref: DataRef) -> Table:
     return Table(list(arrays), np.column_stack([np.asarray(a, dtype=float) for a in arrays.values()]))
 
 
+def read_binary(full: Path) -> bytes:
+    """The bytes of a file, at most MAX_BINARY_BYTES (checked before and while reading: it may grow)."""
+    try:
+        size = full.stat().st_size
+        if size > MAX_BINARY_BYTES:
+            raise _Bad(f"the file is {size} bytes; at most {MAX_BINARY_BYTES}")
+        with open(full, "rb") as fh:
+            data = fh.read(MAX_BINARY_BYTES + 1)
+    except OSError as e:
+        raise _Bad(f"cannot read it: {e.strerror or e}") from None
+    if len(data) > MAX_BINARY_BYTES:
+        raise _Bad(f"the file is more than {MAX_BINARY_BYTES} bytes")
+    return data
+
+
 def read_data(full: Path, ref: DataRef) -> Table:
     """The numbers of one file, checked for the use ``ref.kind``; raises _Bad with what is wrong."""
     size = full.stat().st_size
@@ -207,20 +225,28 @@ def read_data(full: Path, ref: DataRef) -> Table:
 class DataFiles:
     """The contents of every file a spec names, by the spec path of the value that named it."""
 
-    def __init__(self, tables: dict[tuple, Table] | None = None):
+    def __init__(self, tables: dict[tuple, Table] | None = None, blobs: dict[tuple, bytes] | None = None):
         self._tables = dict(tables or {})
+        self._blobs = dict(blobs or {})
 
     @classmethod
     def read(cls, refs: list[DataRef], base_dir: Path, smap: SourceMap) -> "DataFiles":
-        tables = {}
+        tables, blobs = {}, {}
         for ref in refs:
             where = ref.path + (ref.key,)
             full = resolve(ref.name, base_dir, smap, where)
             try:
-                tables[ref.path] = read_data(full, ref)
+                if ref.kind == "binary":
+                    blobs[where] = read_binary(full)
+                else:
+                    tables[ref.path] = read_data(full, ref)
             except _Bad as e:
                 raise SpecError(f"{ref.name}: {e}", smap.locate(where), dotted(where)) from None
-        return cls(tables)
+        return cls(tables, blobs)
+
+    def binary(self, path: tuple) -> bytes:
+        """The bytes of the file named at ``path`` (the spec path of the file's name, e.g. learned.f.onnx)."""
+        return self._blobs[tuple(path)]
 
     def matrix(self, path: tuple) -> np.ndarray:
         """The numbers of the file named at ``path`` (a {file: ...} value), as a 2-d array."""

@@ -12,14 +12,14 @@ import numpy as np
 
 from hilo_cli.errors import SpecError, SpecErrors, dotted
 from hilo_cli.lang.functions import BUILTINS
-from hilo_cli.learning.components import Trained, check_kernels, reuse
+from hilo_cli.learning.components import Trained, check_kernels, reuse, trainable
 from hilo_cli.learning.data import Dataset, derive, from_table, pick
 from hilo_cli.learning.training import ComponentData, split, train
 from hilo_cli.load.data_files import DataFiles, resolve
 from hilo_cli.load.source_map import RebasedMap, SourceMap
 from hilo_cli.model.build import build_model
 from hilo_cli.model.dynamic_model import DynamicModel
-from hilo_cli.spec.learning import MAX_GP_POINTS
+from hilo_cli.spec.learning import MAX_GP_POINTS, MAX_SAMPLES
 
 
 def spec_file_model(name: str, base_dir: Path, smap: SourceMap, where: tuple) -> DynamicModel:
@@ -86,7 +86,7 @@ def source_model(problem, name: str, comp) -> DynamicModel:
 def check_learned(problem) -> dict[str, Dataset]:
     """What validate checks of the components: kernels, columns, sizes; the datasets read from files."""
     out = {}
-    for name, comp in problem.spec.learned.items():
+    for name, comp in trainable(problem.spec.learned).items():  # a network from ONNX has no data
         path = ("learned", name)
         if comp.type == "gp":
             check_kernels(name, comp, problem.smap)
@@ -94,6 +94,21 @@ def check_learned(problem) -> dict[str, Dataset]:
             ds = from_table(problem.files.table(path + ("data",)), comp.data, problem.smap, path + ("data",))
             out[name] = ds
             rows = ds.rows
+        elif comp.teacher is not None:
+            from hilo_cli.loop.teacher import planned_samples, sample_states, teacher_columns
+
+            tm = problem.teachers[name].model if name in problem.teachers else problem.model
+            ds = Dataset({c: np.zeros(2) for c in teacher_columns(tm)}, f"the teacher's samples for '{name}'")
+            where = path + ("teacher", "samples")
+            rows = planned_samples(comp.teacher.samples, len(sample_states(comp.teacher.samples, tm, problem.smap,
+                                                                             where)))
+            if comp.type == "ann" and not isinstance(comp.validation, float):
+                vpath = path + ("validation",)
+                raise SpecError("a component trained on a teacher validates on a share of its samples, not a file",
+                                problem.smap.locate(vpath), dotted(vpath), hint="give validation as a fraction")
+            if rows > MAX_SAMPLES:
+                raise SpecError(f"the samples plan asks the teacher {rows:,} times; at most {MAX_SAMPLES:,}",
+                                problem.smap.locate(where), dotted(where), hint="fewer states or steps")
         else:
             model = source_model(problem, name, comp)
             cols = {c: np.zeros(2) for c in generated_columns(model)}
@@ -150,17 +165,27 @@ def prepare(problem, previous: Path | None, on_event: Callable[[str, str, dict],
             retrain: bool = False) -> dict[str, Trained]:
     """Every component of the problem, trained or reused from ``previous`` (a results folder hilo wrote
     earlier: <previous>/learning/<name>/). ``on_event(name, what, info)`` reports progress: 'reuse',
-    'train' (info: why), 'epoch' (info: epoch, train, validation), 'done'."""
-    trained = {}
-    for name, comp in problem.spec.learned.items():
-        data = component_data(problem, name, comp)
-        fp = data.fingerprint(comp)
-        got, why = (None, "--retrain") if retrain else \
-            reuse(name, comp, previous / "learning" / name if previous else None, fp)
+    'train' (info: why), 'epoch' (info: epoch, train, validation), 'done'. Components trained on a teacher
+    come last (the teacher's model may call the others); their reuse is decided before the teacher is asked,
+    by a fingerprint of everything the samples follow from (loop/teacher.py)."""
+    from hilo_cli.loop.teacher import reuse_taught, taught_data
+
+    trained: dict[str, Trained] = {}
+    order = sorted(trainable(problem.spec.learned).items(), key=lambda item: item[1].teacher is not None)
+    for name, comp in order:
+        folder = previous / "learning" / name if previous else None
+        if comp.teacher is not None:
+            got, why, fp = reuse_taught(problem, name, comp, folder, trained, retrain)
+            data = None if got is not None else taught_data(problem, name, comp, trained)
+        else:
+            data = component_data(problem, name, comp)
+            fp = data.fingerprint(comp)
+            got, why = (None, "--retrain") if retrain else reuse(name, comp, folder, fp)
+            if got is not None:
+                X, Y = (data.Xv, data.Yv) if len(data.Xv) else (data.X, data.Y)
+                got.parity = (Y, np.array(got.functions[name].map(len(X))(X.T)).T.reshape(Y.shape))
+                got.generated = data.generated
         if got is not None:
-            X, Y = (data.Xv, data.Yv) if len(data.Xv) else (data.X, data.Y)
-            got.parity = (Y, np.array(got.functions[name].map(len(X))(X.T)).T.reshape(Y.shape))
-            got.generated = data.generated
             trained[name] = got
             if on_event:
                 on_event(name, "reuse", {})
@@ -171,6 +196,7 @@ def prepare(problem, previous: Path | None, on_event: Callable[[str, str, dict],
         epoch = (lambda e, tr, va, n=name: on_event(n, "epoch", {"epoch": e, "train": tr, "validation": va})) \
             if on_event else None
         trained[name] = train(name, comp, data, why, epoch)
+        trained[name].card["fingerprint"] = fp
         if on_event:
             on_event(name, "done", {"seconds": trained[name].card.get("seconds")})
     return trained

@@ -42,6 +42,7 @@ class Problem:
     model_uses_learned: set = field(default_factory=set)  # learned components the model's equations call
     datasets: dict = field(default_factory=dict)  # component -> its data read from a file
     trained: dict = field(default_factory=dict)  # component -> Trained, once trained or reused
+    teachers: dict = field(default_factory=dict)  # component trained on a teacher -> the teacher's Problem
 
     @property
     def plant_differs(self) -> bool:
@@ -66,7 +67,7 @@ def load_problem(path: str | Path, overrides: list[str] | None = None, allow_lar
 
 
 def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str, functions: FunctionTable | None = None,
-                  trained: dict | None = None) -> Problem:
+                  trained: dict | None = None, teachers: bool = True) -> Problem:
     """The builders on a validated spec whose data files lie beside ``path``. Equation strings may call the
     names of ``functions`` (the built-in table unless given) and the spec's learned components: the
     ``trained`` ones, stand-ins (of the same arity and outputs) for the others."""
@@ -77,7 +78,7 @@ def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str, function
         from hilo_cli.learning.components import check_names, table_entries
 
         check_names(spec.learned, smap)
-        functions = functions.extended(table_entries(spec.learned, trained, used))
+        functions = functions.extended(table_entries(spec.learned, trained, used, files, smap))
     model = build_model(spec.model, smap, files, functions)
     model_uses = set(used)
     plant = model
@@ -93,8 +94,42 @@ def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str, function
     if spec.learned:
         from hilo_cli.loop.learned import check_learned
 
+        if teachers:
+            problem.teachers = {name: teacher_problem(problem, name, comp.teacher)
+                                for name, comp in spec.learned.items() if comp.teacher is not None}
         problem.datasets = check_learned(problem)
     return problem
+
+
+def teacher_problem(problem: Problem, name: str, teacher) -> Problem:
+    """The problem a teacher controller runs in: the spec with the teacher as its controller (its errors
+    located under learned.<name>.teacher.controller), or another spec file of the same folder, whose model
+    must have the spec's states and inputs. Components trained on teachers are left out of it."""
+    from hilo_cli.errors import SpecError, dotted, rebase
+    from hilo_cli.load.data_files import resolve
+    from hilo_cli.load.source_map import RebasedMap
+
+    where = ("learned", name, "teacher")
+    if teacher.file is not None:
+        full = resolve(teacher.file, problem.path.parent, problem.smap, where + ("file",))
+        data, smap2, raw = load_bytes(full)
+        spec2 = parse_spec(data, smap2)
+        tp = build_problem(spec2, smap2, full, hashlib.sha256(raw).hexdigest(), teachers=False)
+        m, tm = problem.model, tp.model
+        if tm.states != m.states or tm.inputs != m.inputs or spec2.controller is None \
+                or spec2.controller.type == "learned":
+            raise SpecError(f"the teacher {teacher.file} needs the spec's states ({', '.join(m.states)}) and inputs "
+                            f"({', '.join(m.inputs)}) and a controller that is not learned",
+                            problem.smap.locate(where + ("file",)), dotted(where + ("file",)))
+        return tp
+    keep = {k: v for k, v in problem.spec.learned.items() if v.teacher is None}
+    spec2 = problem.spec.model_copy(update={"controller": teacher.controller, "estimator": None, "learned": keep})
+    trained = {k: v for k, v in problem.trained.items() if k in keep}
+    try:
+        return build_problem(spec2, RebasedMap(problem.smap, "controller", where + ("controller",)), problem.path,
+                             problem.sha256, trained=trained, teachers=False)
+    except SpecError as e:
+        raise rebase(e, "controller", f"learned.{name}.teacher.controller") from None
 
 
 def with_trained(problem: Problem, trained: dict) -> Problem:

@@ -33,7 +33,7 @@ class ControlObjective:
 
 
 def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, files: DataFiles,
-          functions: FunctionTable, references: dict | None = None):
+          functions: FunctionTable, references: dict | None = None, dare=None):
     if term.expr is not None:
         p = path + ("expr",)
         node = parse_at(term.expr, smap, p)
@@ -67,15 +67,22 @@ def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, fi
     if references is not None:
         for name, r in zip(names, ref_exprs):
             references.setdefault(name, ca.SX(r))
-    W = weight_matrix(term.weight, len(names), smap, path + ("weight",), files)
+    if isinstance(term.weight, str) and term.weight == "dare":
+        if dare is None:
+            raise SpecError("weight dare is for a terminal cost term over the states", smap.locate(path + ("weight",)),
+                            dotted(path + ("weight",)), hint="give a stage cost's weight as a number or matrix")
+        W = dare(names, ref_exprs, path)
+    else:
+        W = weight_matrix(term.weight, len(names), smap, path + ("weight",), files)
     e = ca.vertcat(*exprs) - ca.vertcat(*ref_exprs)
     return ca.bilin(ca.DM(W), e, e)
 
 
-def _cost(terms, model, env, smap, path, files, functions, terminal: bool, references: dict | None = None):
+def _cost(terms, model, env, smap, path, files, functions, terminal: bool, references: dict | None = None,
+          dare=None):
     total = ca.SX(0)
     for i, term in enumerate(terms):
-        expr = _term(term, model, env, smap, path + (i,), files, functions, references)
+        expr = _term(term, model, env, smap, path + (i,), files, functions, references, dare)
         if terminal and model.nu and ca.depends_on(expr, model.u):
             raise SpecError("a terminal cost cannot depend on inputs (there is no input at the end of the horizon)",
                             smap.locate(path + (i,)), dotted(path + (i,)), hint="move the term to stage_cost")
@@ -96,7 +103,13 @@ def build_objective(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles
               references)
     if extra_stage_cost is not None:
         l = l + extra_stage_cost
-    e = _cost(ctrl.terminal_cost, model, env, smap, ("controller", "terminal_cost"), files, functions, True)
+    def dare(names, refs, path):
+        from hilo_cli.ocp.terminal_weight import dare_weight
+
+        return dare_weight(names, refs, l, references, model, smap, path)
+
+    e = _cost(ctrl.terminal_cost, model, env, smap, ("controller", "terminal_cost"), files, functions, True,
+              dare=dare)
     if not ctrl.stage_cost and not ctrl.terminal_cost:
         raise SpecError("the controller has no cost", smap.locate(("controller",)), "controller",
                         hint="add stage_cost: [{var: ..., ref: ..., weight: ...}]")

@@ -21,6 +21,14 @@ def _allowed_options(options: dict, solver: str | None, table: dict) -> dict:
     return options
 
 
+def _matrix_or_dare(v: Any) -> Any:
+    return v if v == "dare" else check_matrix(v)
+
+
+TermWeight = Annotated[Any, BeforeValidator(_matrix_or_dare), WithJsonSchema(
+    {"anyOf": [{"const": "dare"}, MATRIX_SCHEMA]}), DataField("matrix")]
+
+
 class CostTerm(Strict):
     """One term of a cost: a weighted squared deviation of variables from references, or an expression."""
 
@@ -30,7 +38,10 @@ class CostTerm(Strict):
     ref: Refs = Field(0.0, description="Reference: a number, an expression of time t, parameters or the path "
                                        "variable (e.g. '30 - 14*cos(t)'), or a table {table: file.csv, column: "
                                        "name, over: t}; per variable, a list. Default: 0.")
-    weight: Matrix = Field(1.0, description="Weight: a number, a list (diagonal) or a full matrix over vars. "
+    weight: TermWeight = Field(1.0, description="Weight: a number, a list (diagonal) or a full matrix over vars; "
+                                              "in a terminal cost over all the states also 'dare' (the discrete "
+                                              "Riccati solution at the reference, with the stage cost's curvature "
+                                              "as weights). "
                                             "Default: 1.")
     expr: str | None = Field(None, description="A general cost expression added as it is, e.g. '0.1*a^2' (in "
                                                "stage costs also 'dt', the length of the interval). Use instead "
@@ -282,5 +293,19 @@ class PID(Strict):
                                         "Default: sqrt(Ti*Td), or Ti without derivative action.")
 
 
-Controller = Annotated[Union[NMPC, LMPC, LQR, PID], Field(discriminator="type")]
-CONTROLLER_TYPES = ("nmpc", "lmpc", "lqr", "pid")
+class LearnedController(Strict):
+    """A control law learned by a network (an ann of learned: trained on a teacher's samples): u = law(inputs),
+    projected onto the input bounds."""
+
+    type: Literal["learned"] = Field(description="The controller type.")
+    law: Name = Field(description="The learned component that is the law: its inputs are states of the model "
+                                  "(and t), its outputs the model's inputs, all of them, in order.")
+    project: bool = Field(True, description="Clip the law's output to the inputs' bounds. Default: true.")
+    compare: bool = Field(False, description="Also run the law's teacher in the closed loop on the same plant and "
+                                             "report in summary.json the closed-loop cost ratio, the largest "
+                                             "|u - u_teacher| along the learned loop and both constraint "
+                                             "violations. Default: false.")
+
+
+Controller = Annotated[Union[NMPC, LMPC, LQR, PID, LearnedController], Field(discriminator="type")]
+CONTROLLER_TYPES = ("nmpc", "lmpc", "lqr", "pid", "learned")

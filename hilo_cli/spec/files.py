@@ -1,6 +1,6 @@
 """Every data file a validated spec names, found through the fields marked with DataField: matrices given as
-{file: ...}, reference tables {table: ...} and the training data of learned components ({file: ...}). The
-loader reads them all once (load/data_files.py)."""
+{file: ...}, reference tables {table: ...}, the training data of learned components ({file: ...}) and the ONNX
+files of networks (onnx: name.onnx, read as bytes). The loader reads them all once (load/data_files.py)."""
 
 from __future__ import annotations
 
@@ -32,6 +32,8 @@ def _refs_in_value(kind: str, value: Any, path: tuple) -> list[DataRef]:
         return [DataRef(path, "file", value["file"], "matrix", value.get("array"))]
     if kind == "dataset" and isinstance(value, BaseModel):  # training data of a learned component
         return [DataRef(path, "file", value.file, "table")]
+    if kind == "binary" and isinstance(value, str):  # a file read as bytes (a network's ONNX graph)
+        return [DataRef(path[:-1], path[-1], value, "binary")]
     if kind == "table":
         items = [(path + (i,), v) for i, v in enumerate(value)] if isinstance(value, list) else [(path, value)]
         return [DataRef(p, "table", v["table"], "table") for p, v in items if isinstance(v, dict)]

@@ -8,6 +8,7 @@ from typing import Annotated, Literal, Union
 from pydantic import Field, model_validator
 
 from hilo_cli.spec.base import DataField, Name, Strict
+from hilo_cli.spec.control import Controller
 
 Activation = Literal["relu", "tanh", "sigmoid", "softplus", "gelu", "silu", "leaky_relu", "linear"]
 Scaling = Literal["standard", "minmax", "none"]
@@ -17,6 +18,8 @@ MAX_GP_POINTS = 3000  # training points of one GP: its cost grows with their cub
 MAX_SAMPLES = 1_000_000  # rows of data one component is trained on
 MAX_SEED = 2 ** 32 - 1 - 50  # scikit-learn takes seeds below 2^32; a network's restarts add up to 50
 MAX_WEIGHTS = 1_000_000  # of one network: it becomes a CasADi expression with as many operations
+ANN_TRAINING_KEYS = ("data", "generate", "teacher", "layers", "activation", "init", "loss", "optimizer", "lr",
+                     "epochs", "batch_size", "weight_decay", "validation", "patience", "scaling", "seed", "restarts")
 
 
 class DataSource(Strict):
@@ -70,6 +73,62 @@ class Generate(Strict):
                                                                        "Default: none.")
 
 
+MAX_TEACHER_SAMPLES = 100_000  # teacher solves: trajectories x steps, or states
+
+
+class Samples(Strict):
+    """Where the teacher is asked: closed loops from initial states (listed, random in a box, or a grid over
+    it), or single solves at states (random in a box, or a grid). Seeded; a sample whose solve fails is
+    dropped and counted."""
+
+    kind: Literal["trajectories", "states"] = Field("trajectories", description="trajectories: closed loops of "
+                                                    "the teacher on the plant, steps long, every (state, input) "
+                                                    "pair a sample; states: one solve at each state. Default: "
+                                                    "trajectories.")
+    x0: list[dict[Name, float]] | None = Field(None, min_length=1, description="Initial states of the closed "
+                                               "loops (states not named keep the model's x0).")
+    random: int | None = Field(None, ge=1, le=MAX_TEACHER_SAMPLES, description="This many initial states (or "
+                                                                              "states) uniform in box.")
+    grid: int | None = Field(None, ge=2, le=1000, description="A grid of this many points per boxed state.")
+    box: dict[Name, list[float]] = Field(default_factory=dict, description="[low, high] per state, for random "
+                                         "and grid (states not named keep the model's x0).")
+    steps: int = Field(100, ge=1, le=MAX_TEACHER_SAMPLES, description="Steps of each closed loop. Default: 100.")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of the random states. Default: 0.")
+
+    @model_validator(mode="after")
+    def _one_plan(self):
+        given = [k for k in ("x0", "random", "grid") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give the samples as exactly one of x0: [...], random: N or grid: N")
+        if given[0] != "x0" and not self.box:
+            raise ValueError(f"{given[0]} draws from box: give box: {{state: [low, high], ...}}")
+        if given[0] == "x0" and self.kind == "states":
+            raise ValueError("kind states solves at states drawn from box: use random or grid")
+        for name, lim in self.box.items():
+            if len(lim) != 2 or not lim[0] <= lim[1]:
+                raise ValueError(f"box.{name} is [low, high] with low <= high, got {lim}")
+        return self
+
+
+class Teacher(Strict):
+    """Training data from a teacher controller (an MPC law to be learned): its inputs at the sampled states.
+    The data's columns: t, the states and the inputs (the teacher's)."""
+
+    controller: Controller | None = Field(None, description="The teacher: a controller section on the spec's "
+                                          "model (nmpc, lmpc, lqr or pid).")
+    file: str | None = Field(None, description="Or another spec file in the same folder: its model and controller "
+                                               "teach.")
+    samples: Samples = Field(description="Where the teacher is asked.")
+
+    @model_validator(mode="after")
+    def _one_teacher(self):
+        if (self.controller is None) == (self.file is None):
+            raise ValueError("give the teacher as exactly one of controller: {...} or file: other.yaml")
+        if self.controller is not None and self.controller.type == "learned":
+            raise ValueError("a teacher cannot itself be a learned controller")
+        return self
+
+
 class Validation(Strict):
     """Validation data from a file of its own (same columns as the training data)."""
 
@@ -83,11 +142,15 @@ class _Component(Strict):
                                                           "one each, picked by index: name(...)[i].")
     data: Annotated[DataSource | None, DataField("dataset")] = Field(None, description="Training data from a file.")
     generate: Generate | None = Field(None, description="Training data generated by simulation.")
+    teacher: Teacher | None = Field(None, description="Training data from a teacher controller (a learned "
+                                                      "controller's law).")
 
     @model_validator(mode="after")
     def _one_source(self):
-        if (self.data is None) == (self.generate is None):
-            raise ValueError("give the training data as exactly one of data: {file: ...} or generate: {...}")
+        given = sum(s is not None for s in (self.data, self.generate, self.teacher))
+        if given != 1 and getattr(self, "onnx", None) is None:  # a network from ONNX has none (Ann checks it)
+            raise ValueError("give the training data as exactly one of data: {file: ...}, generate: {...} or "
+                             "teacher: {...}")
         if set(self.inputs) & set(self.outputs):
             raise ValueError(f"'{sorted(set(self.inputs) & set(self.outputs))[0]}' is both an input and an output")
         return self
@@ -95,11 +158,17 @@ class _Component(Strict):
 
 class Ann(_Component):
     """A feed-forward network trained with PyTorch (float64): hidden layers with activations, a linear
-    output layer, and the scalers built in."""
+    output layer, and the scalers built in; or a network trained elsewhere, read from an ONNX file."""
 
     type: Literal["ann"] = Field(description="ann: a feed-forward neural network.")
-    layers: list[Annotated[int, Field(ge=1, le=MAX_LAYER_WIDTH)]] = Field(
-        min_length=1, max_length=20, description="Widths of the hidden layers, e.g. [10, 10].")
+    onnx: Annotated[str | None, DataField("binary")] = Field(
+        None, description="Or the network of an ONNX file beside the spec, not trained: its graph is rebuilt as a "
+                          "CasADi expression (the operators of feed-forward networks, docs/learning.md), and it takes "
+                          "as many numbers as inputs names and gives as many as outputs. No data and no training "
+                          "settings then. Default: none (the network is trained).")
+    layers: list[Annotated[int, Field(ge=1, le=MAX_LAYER_WIDTH)]] | None = Field(
+        None, min_length=1, max_length=20, description="Widths of the hidden layers, e.g. [10, 10] (needed unless "
+                                                       "onnx is given).")
     activation: Activation | list[Activation] = Field("tanh", description="Activation of the hidden layers: one "
                                                                           "for all, or one per layer. Default: tanh.")
     init: Literal["default", "xavier_uniform", "xavier_normal", "kaiming_uniform", "kaiming_normal",
@@ -134,6 +203,14 @@ class Ann(_Component):
 
     @model_validator(mode="after")
     def _activations(self):
+        if self.onnx is not None:
+            given = [k for k in ANN_TRAINING_KEYS if k in self.model_fields_set]
+            if given:
+                raise ValueError(f"'{given[0]}' is for training a network; a network from onnx: is not trained")
+            return self
+        if self.layers is None:
+            raise ValueError("give layers: [...] (the widths of the hidden layers) to train a network, or onnx: "
+                             "file.onnx for a network trained elsewhere")
         if isinstance(self.activation, list) and len(self.activation) != len(self.layers):
             raise ValueError(f"{len(self.activation)} activations for {len(self.layers)} hidden layers; give one, "
                              "or one per layer")
