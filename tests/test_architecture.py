@@ -25,9 +25,9 @@ ALLOWED = {
     "learning": {"core", "load", "spec", "lang", "model"},
     "ocp": {"core", "load", "spec", "lang", "model"},
     "embedded": {"core", "templates"},
-    "control": {"core", "load", "spec", "lang", "model", "ocp", "embedded"},
+    "control": {"core", "load", "spec", "lang", "model", "learning", "ocp", "embedded"},  # a learned law's network
     # moving horizon estimation solves its window with control's NLP plumbing (options, the compiled step)
-    "estimation": {"core", "load", "spec", "lang", "model", "ocp", "embedded", "control"},
+    "estimation": {"core", "load", "spec", "lang", "model", "learning", "ocp", "embedded", "control"},
     "loop": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "control"},
     "output": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "control", "loop"},
     "hil": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control", "loop",

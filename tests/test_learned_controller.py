@@ -175,3 +175,51 @@ def test_a_terminal_weight_dare_is_the_riccati_solution_of_the_zoh_model():
     bad = spec.replace("{var: u, ref: 2, weight: 10}", "{var: u, ref: 2, weight: dare}")
     with pytest.raises(Exception, match="weight dare is for a terminal cost term"):
         problem_from_text(bad)
+
+
+def test_the_teacher_asked_in_two_processes_gives_the_same_samples(tmp_path):
+    """Eight loops from random starts shared out over two worker processes: the samples are the ones of one
+    process, bit for bit, and the law is reused across the two (the number of workers is not in its
+    fingerprint)."""
+    samples = "{random: 8, box: {x0: [-1, 1], x1: [-1, 1]}, steps: 30, seed: 2, workers: WORKERS}"
+    outs = []
+    for workers in (1, 2):
+        text = LEARNED.replace("SAMPLES", samples.replace("WORKERS", str(workers)))
+        (tmp_path / "s.yaml").write_text(text)
+        r = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "o", "--no-plots")
+        assert r.exit_code == 0, r.output
+        outs.append((tmp_path / "o" / "learning" / "law" / "data.csv").read_text())
+        assert ("law: reused" in r.output) == (workers == 2), r.output
+    assert outs[0] == outs[1] and len(outs[0].splitlines()) == 8 * 30 + 1
+    from hilo_cli.loop.problem import load_problem
+    from hilo_cli.loop.teacher import sample_teacher
+
+    p = load_problem(tmp_path / "s.yaml")
+    ds, info = sample_teacher(p, "law", p.spec.learned["law"])
+    assert info["workers"] == 2 and info["samples"] == 240 and info["dropped"] == 0
+    rows = list(csv.DictReader(outs[0].splitlines()))
+    for col in ("t", "x0", "x1", "u"):  # the two processes' samples, against the one process's data.csv
+        assert np.array_equal(ds.columns[col], [float(r[col]) for r in rows]), col
+
+
+def test_a_law_exported_to_onnx_and_read_back_drives_the_same_loop(tmp_path):
+    """hilo train --onnx writes the trained law as ONNX; a spec whose law is that file (no teacher, not trained)
+    runs the same closed loop to 1e-12."""
+    import shutil
+
+    text = LEARNED.replace("SAMPLES", GOOD_SAMPLES)
+    (tmp_path / "s.yaml").write_text(text)
+    r = cli("train", tmp_path / "s.yaml", "--out", tmp_path / "o", "--onnx")
+    assert r.exit_code == 0, r.output
+    r = cli("run", tmp_path / "s.yaml", "--out", tmp_path / "o", "--no-plots")
+    assert r.exit_code == 0 and "law: reused" in r.output, r.output
+    shutil.copy(tmp_path / "o" / "learning" / "law" / "model.onnx", tmp_path / "law.onnx")
+    start = text.index("learned:")
+    onnx_text = text[:start] + "learned:\n  law: {type: ann, onnx: law.onnx, inputs: [x0, x1], outputs: [u]}\n" + \
+        text[text.index("controller: {type: learned"):]
+    (tmp_path / "onnx.yaml").write_text(onnx_text.replace("name: smd", "name: smd_onnx"))
+    r = cli("run", tmp_path / "onnx.yaml", "--out", tmp_path / "o2", "--no-plots")
+    assert r.exit_code == 0, r.output
+    a, b = (np.array([[float(v) for v in row.values()] for row in csv.DictReader(open(tmp_path / d / "trajectory.csv"))
+                      if row["u"]]) for d in ("o", "o2"))
+    assert a.shape == b.shape and np.max(np.abs(a - b)) < 1e-12

@@ -48,6 +48,10 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
 
         def more(folder, summ):
             summ["learned"] = write_learning(folder, problem, problem.trained, plots_too)
+            for name, t in problem.trained.items():  # a reused network keeps the ONNX file hilo train wrote
+                exported = out_dir / "learning" / name / "model.onnx"
+                if t.reused and exported.is_file():
+                    (folder / "learning" / name / "model.onnx").write_bytes(exported.read_bytes())
             if comparison is not None:
                 summ["comparison"] = comparison
         return more

@@ -11,6 +11,7 @@ import csv
 import hashlib
 import itertools
 import json
+import os
 import time
 
 import numpy as np
@@ -53,17 +54,14 @@ def planned_samples(samples, n_states: int) -> int:
     return n_states * (samples.steps if samples.kind == "trajectories" else 1)
 
 
-def sample_teacher(problem, name: str, comp) -> tuple[Dataset, dict]:
-    """The teacher's (t, state, input) samples, and what happened: samples, dropped, loops, seconds."""
+def _ask(problem, name: str, comp, starts: np.ndarray) -> tuple[list, int]:
+    """The teacher asked at ``starts`` (loops from them, or single solves): the sample rows and the failed
+    solves."""
     tp, s = problem.teachers[name], comp.teacher.samples
-    where = ("learned", name, "teacher", "samples")
-    m = tp.model
-    starts = sample_states(s, m, problem.smap, where)
-    kind = kind_of(tp.spec.controller)
-    sim = problem.spec.simulation
+    kind, m, sim = kind_of(tp.spec.controller), tp.model, problem.spec.simulation
     truth = problem.plant_model if problem.plant_model is not None else problem.model
     plant = Plant(truth, sim.integrator, sim.abstol, sim.reltol, problem.plant_p)
-    rows, dropped, begun = [], 0, time.perf_counter()
+    rows, dropped = [], 0
     try:
         ctrl = kind.from_problem(tp)
     except SpecError as e:
@@ -73,34 +71,74 @@ def sample_teacher(problem, name: str, comp) -> tuple[Dataset, dict]:
         if i:  # each loop, each state, starts cold (no warm start, no integrator state), as a run would
             ctrl.reset() if hasattr(ctrl, "reset") else None
             ctrl = ctrl if hasattr(ctrl, "reset") else kind.from_problem(tp)
-        if s.kind == "trajectories":
-            x, t = x0.copy(), 0.0
-            for _ in range(s.steps):
-                u, info = ctrl.solve(x, t)
-                if not (info.success and np.all(np.isfinite(u))):
-                    dropped += 1
-                    break
-                rows.append(np.concatenate([[t], x, u]))
-                try:
-                    x = plant.step(x, u, t)
-                except RuntimeError:
-                    break
-                t += m.dt
-                if not np.all(np.isfinite(x)):
-                    break
-        else:
+        if s.kind == "states":
             u, info = ctrl.solve(x0, 0.0)
-            if info.success and np.all(np.isfinite(u)):
-                rows.append(np.concatenate([[0.0], x0, u]))
-            else:
+            ok = info.success and np.all(np.isfinite(u))
+            rows += [np.concatenate([[0.0], x0, u])] if ok else []
+            dropped += 0 if ok else 1
+            continue
+        x, t = x0.copy(), 0.0
+        for _ in range(s.steps):
+            u, info = ctrl.solve(x, t)
+            if not (info.success and np.all(np.isfinite(u))):
                 dropped += 1
+                break
+            rows.append(np.concatenate([[t], x, u]))
+            try:
+                x = plant.step(x, u, t)
+            except RuntimeError:
+                break
+            t += m.dt
+            if not np.all(np.isfinite(x)):
+                break
+    return rows, dropped
+
+
+def _ask_in_worker(spec, smap, path, sha256: str, name: str, starts: np.ndarray) -> tuple[list, int]:
+    """_ask in another process: the problem built again there from its (picklable) spec."""
+    from hilo_cli.loop.problem import build_problem
+
+    problem = build_problem(spec, smap, path, sha256)
+    return _ask(problem, name, problem.spec.learned[name], starts)
+
+
+def _workers(problem, comp, n_starts: int) -> int:
+    """Processes to ask the teacher in: the plan's workers, or (auto) the machine's cores when there are at least
+    8 loops or 200 states; 1 when the teacher's problem needs trained components (they stay in this process)."""
+    s = comp.teacher.samples
+    if s.workers is not None:
+        wanted = s.workers
+    else:
+        enough = n_starts >= (8 if s.kind == "trajectories" else 200)
+        wanted = (os.cpu_count() or 1) if enough else 1
+    return 1 if problem.trained else max(1, min(wanted, n_starts))
+
+
+def sample_teacher(problem, name: str, comp) -> tuple[Dataset, dict]:
+    """The teacher's (t, state, input) samples, and what happened: samples, dropped, loops, seconds. Loops and
+    states are shared out in order over worker processes; the samples do not depend on how many."""
+    s, where = comp.teacher.samples, ("learned", name, "teacher", "samples")
+    m = problem.teachers[name].model
+    starts = sample_states(s, m, problem.smap, where)
+    begun, workers = time.perf_counter(), _workers(problem, comp, len(starts))
+    if workers == 1:
+        rows, dropped = _ask(problem, name, comp, starts)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        chunks = np.array_split(starts, workers)
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            parts = list(pool.map(_ask_in_worker, *zip(*[(problem.spec, problem.smap, problem.path, problem.sha256,
+                                                          name, c) for c in chunks])))
+        rows, dropped = [r for part in parts for r in part[0]], sum(part[1] for part in parts)
     if len(rows) < 2:
         raise SpecError(f"the teacher gave {len(rows)} usable sample{'s' if len(rows) != 1 else ''} "
                         f"({dropped} solves failed); at least 2 are needed", problem.smap.locate(where),
                         dotted(where), hint="sample where the teacher's problem is feasible")
     table = np.array(rows)
     cols = {c: table[:, i] for i, c in enumerate(teacher_columns(m))}
-    info = {"samples": len(rows), "dropped": dropped, "starts": len(starts), "kind": s.kind,
+    info = {"samples": len(rows), "dropped": dropped, "starts": len(starts), "kind": s.kind, "workers": workers,
             "seconds": time.perf_counter() - begun}
     origin = f"the teacher's {len(rows)} samples ({s.kind}, {len(starts)} start(s), {dropped} failed solves dropped)"
     return Dataset(cols, origin), info
@@ -130,7 +168,9 @@ def taught_fingerprint(problem, name: str, comp, trained: dict) -> str:
                "trained": {n: t.card.get("fingerprint") for n, t in sorted(trained.items())}}
     if comp.teacher.file is not None:
         context["teacher_file"] = hashlib.sha256((problem.path.parent / comp.teacher.file).read_bytes()).hexdigest()
-    return artefacts.fingerprint(comp.type, {"component": settings(comp), "teacher_context": context})
+    component = settings(comp)
+    component["teacher"]["samples"].pop("workers", None)  # how many processes ask does not change the samples
+    return artefacts.fingerprint(comp.type, {"component": component, "teacher_context": context})
 
 
 def _previous_data(folder) -> dict | None:

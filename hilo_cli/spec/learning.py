@@ -94,6 +94,9 @@ class Samples(Strict):
                                          "and grid (states not named keep the model's x0).")
     steps: int = Field(100, ge=1, le=MAX_TEACHER_SAMPLES, description="Steps of each closed loop. Default: 100.")
     seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of the random states. Default: 0.")
+    workers: int | None = Field(None, ge=1, le=256, description="Processes that ask the teacher, the loops or "
+                                "states shared out in order (the samples are the same for any number). Default: "
+                                "the machine's cores from 8 loops or 200 states on, else 1.")
 
     @model_validator(mode="after")
     def _one_plan(self):
