@@ -1,4 +1,4 @@
-"""What several commands share: the --set option and loading the problem of an lmpc spec."""
+"""What several commands share: the --set option and loading the problem of a spec with generated C."""
 
 from __future__ import annotations
 
@@ -20,20 +20,23 @@ def report(err: HiloError) -> None:
         typer.echo(f"error: {line}", err=True)
 
 
-def lmpc_problem(spec: Path, sets: list[str], command: str, allow_large: bool = False):
-    """The problem of a spec whose controller is linear MPC (what codegen and hil work on), within the generated
-    solver's size limits."""
-    from hilo_cli.control.generated import codegen_sizes
+def embedded_problem(spec: Path, sets: list[str], command: str, allow_large: bool = False):
+    """The problem of a spec whose controller has generated C (linear MPC, a learned law: what codegen and hil
+    work on), within the generated code's size limits, checked for it; and the kind that generates it."""
+    from hilo_cli.control.base import generated_kind
     from hilo_cli.loop.limits import check_sizes
     from hilo_cli.loop.problem import check_problem, load_problem
 
     problem = trained(load_problem(spec, sets, allow_large))
-    if problem.spec.controller is None or problem.spec.controller.type != "lmpc":
-        raise SpecError(f"{command} needs an lmpc controller", problem.smap.locate(("controller",)),
-                        "controller", hint="write controller: {type: lmpc, ...}")
-    check_sizes(problem, allow_large, codegen_sizes(problem))
+    c = problem.spec.controller
+    kind = None if c is None else generated_kind(c)
+    if kind is None:
+        raise SpecError(f"{command} needs an lmpc controller or a learned one", problem.smap.locate(("controller",)),
+                        "controller", hint="write controller: {type: lmpc, ...} or {type: learned, law: ...}")
+    check_sizes(problem, allow_large, kind.sizes(problem))
     check_problem(problem)
-    return problem
+    kind.check(problem)
+    return problem, kind
 
 
 def trained(problem):

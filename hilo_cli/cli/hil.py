@@ -7,13 +7,13 @@ from typing import List, Optional
 
 import typer
 
-from hilo_cli.cli.common import LargeOption, SetOption, lmpc_problem
+from hilo_cli.cli.common import LargeOption, SetOption, embedded_problem
 from hilo_cli.errors import EXIT_RUN_FAILED, SpecError
 
 NAME = "hil"
 
 
-def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc controller)."),
+def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc or a learned controller)."),
             port: Optional[str] = typer.Option(None, "--port", help="pyserial URL of the board: a device "
                                                "(/dev/ttyACM0), a pty, socket://127.0.0.1:N, loop://."),
             emulate: Optional[str] = typer.Option(None, "--emulate", help="No hardware: 'qemu' (the firmware on "
@@ -27,15 +27,17 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
             plots: bool = typer.Option(True, "--plots/--no-plots", help="Write plots/*.png."),
             set_: Optional[List[str]] = SetOption,
             allow_large: bool = LargeOption) -> None:
-    """Hardware in the loop: simulate the plant here, solve the MPC on a board over a serial line.
+    """Hardware in the loop: simulate the plant here, solve the MPC (or evaluate the learned law) on a board over
+    a serial line.
 
     Writes the files of hilo run plus hil.json (link statistics, round trips, board ticks and instructions, and
-    the comparison with the exact MPC and with the host build of the same code) and plots/hil_vs_exact.png."""
+    the comparison with the host's controller (the exact MPC, the law in CasADi) and with the host build of the
+    same code) and plots/hil_vs_exact.png."""
     if (port is None) == (emulate is None):
         raise SpecError("give either --port URL or --emulate qemu|host")
     if emulate not in (None, "qemu", "host"):
         raise SpecError(f"--emulate is qemu or host, got '{emulate}'")
-    problem = lmpc_problem(spec, set_ or [], "hilo hil", allow_large)
+    problem, kind = embedded_problem(spec, set_ or [], "hilo hil", allow_large)
     out_dir = out if out is not None else Path("results") / f"{problem.spec.name}_hil"
     from hilo_cli.output.folder import check_target
 
@@ -43,10 +45,11 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc contro
     report = _run(problem, port, emulate, build, out_dir, timeout, retries, plots)
     r, res = report["report"], report["result"]
     ins = r["board_instructions"]
-    exact = r["vs_exact_mpc"]
+    section, ref_cost, _ = kind.HIL_REFERENCE
+    exact, host = r[section], ref_cost.split("_")[0]
     typer.echo(f"{problem.spec.name} on {r['board']}: {res.steps} steps, closed-loop cost "
-               f"{exact['closed_loop_cost']:.6g} (exact {exact['exact_closed_loop_cost']:.6g}), "
-               f"max |u - u_exact| {exact['max_abs_u_difference']:.2g}, round trip median "
+               f"{exact['closed_loop_cost']:.6g} ({host} {exact[ref_cost]:.6g}), "
+               f"max |u - u_{host}| {exact['max_abs_u_difference']:.2g}, round trip median "
                f"{r['round_trip_ms']['median']:.2f} ms" + (f", {ins['median']:.0f} instructions per solve (median)"
                                                           if ins else "")
                + f", bad frames {r['link']['bad_frames']} -> {out_dir}")

@@ -41,30 +41,15 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     if problem.spec.learned:
         problem = with_learned(problem, out_dir, quiet, retrain)
 
-    def learned(plots_too: bool, comparison=None):
-        if not problem.trained:
-            return None
-        from hilo_cli.output.learning import write_learning
-
-        def more(folder, summ):
-            summ["learned"] = write_learning(folder, problem, problem.trained, plots_too)
-            for name, t in problem.trained.items():  # a reused network keeps the ONNX file hilo train wrote
-                exported = out_dir / "learning" / name / "model.onnx"
-                if t.reused and exported.is_file():
-                    (folder / "learning" / name / "model.onnx").write_bytes(exported.read_bytes())
-            if comparison is not None:
-                summ["comparison"] = comparison
-        return more
-
     def save(partial):
-        write_results(problem, partial, out_dir, plots=False, more=learned(False))
+        write_results(problem, partial, out_dir, plots=False, more=_learned(problem, out_dir, False))
 
     kw = {"checkpoint": save, "checkpoint_every": checkpoint} if checkpoint > 0 else {}
     res = _loop(problem, quiet, kw)
     from hilo_cli.loop.compare import compare_with_teacher
 
     comparison = compare_with_teacher(problem, res) if res.steps else None
-    summ = write_results(problem, res, out_dir, plots=plots, more=learned(plots, comparison))
+    summ = write_results(problem, res, out_dir, plots=plots, more=_learned(problem, out_dir, plots, comparison))
     if "plot_error" in summ:
         typer.echo(f"warning: the plots failed ({summ['plot_error']}); the data files are written", err=True)
     if res.status == "interrupted":
@@ -76,6 +61,23 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
         raise typer.Exit(EXIT_RUN_FAILED)
     if not quiet:
         _report(problem, res, summ, out_dir)
+
+
+def _learned(problem, out_dir: Path, plots_too: bool, comparison=None):
+    """What write_results adds for learned components: learning/<name>/, a learned law's comparison."""
+    if not problem.trained:
+        return None
+    from hilo_cli.output.learning import write_learning
+
+    def more(folder, summ):
+        summ["learned"] = write_learning(folder, problem, problem.trained, plots_too)
+        for name, t in problem.trained.items():  # a reused network keeps the ONNX file hilo train wrote
+            exported = out_dir / "learning" / name / "model.onnx"
+            if t.reused and exported.is_file():
+                (folder / "learning" / name / "model.onnx").write_bytes(exported.read_bytes())
+        if comparison is not None:
+            summ["comparison"] = comparison
+    return more
 
 
 def _loop(problem, quiet: bool, kw: dict):

@@ -104,6 +104,7 @@ _KINDS: dict[str, type | str] = {
     "lqr": "hilo_cli.control.lqr:LQRController",
     "pid": "hilo_cli.control.pid:PIDController",
     "learned": "hilo_cli.control.learned:LearnedLaw",
+    "learned.generated": "hilo_cli.control.generated_law:GeneratedLaw",
 }
 
 
@@ -128,6 +129,16 @@ def kind_of(ctrl) -> type:
     solver = getattr(getattr(ctrl, "solver", None), "name", None)
     key = f"{ctrl.type}.{solver}"
     return _kind(key if key in _KINDS else ctrl.type)
+
+
+def generated_kind(ctrl) -> type | None:
+    """The kind that runs a controller spec's generated C (registered as 'type.generated'), whatever solver
+    the spec names, or None when there is none: what hilo codegen and hilo hil work on. Such a kind also
+    offers project(problem) -> (C name, files, what), board_set_point(problem) -> (x_ref, u_ref) (the board
+    gets x - x_ref and answers u - u_ref), reference_controller(problem) (the host's own controller the board's
+    loop is compared with), HIL_REFERENCE (its names in hil.json) and, built, host_input(dx) -> u."""
+    key = f"{ctrl.type}.generated"
+    return _kind(key) if key in _KINDS else None
 
 
 def build_controller(problem: Problem) -> Controller | None:

@@ -8,14 +8,18 @@ import time
 import numpy as np
 
 from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo
-from hilo_cli.control.condensing import condense_linear_mpc
-from hilo_cli.control.linear_design import quadratic_stage_costs
-from hilo_cli.control.lmpc import linear_mpc_data
+from hilo_cli.control.condensing import condense_controller, condense_linear_mpc
+from hilo_cli.control.linear_design import quadratic_stage_costs, set_point
+from hilo_cli.control.lmpc import LinearMPC, linear_mpc_data
 from hilo_cli.embedded.binding import STATUS, load_generated
+from hilo_cli.embedded.c_project import render_project
 from hilo_cli.embedded.codegen import Settings, context, solver_name, source_text
 
 
 class GeneratedMPC(ControllerKind):
+    # hil.json's comparison of the board's loop: its section, the key of the reference's cost, the plot label
+    HIL_REFERENCE = ("vs_exact_mpc", "exact_closed_loop_cost", "exact MPC (host)")
+
     def __init__(self, problem: Problem):
         self.data = linear_mpc_data(problem)
         self.xr, self.ur = self.data.xr, self.data.ur
@@ -43,6 +47,29 @@ class GeneratedMPC(ControllerKind):
     @classmethod
     def sizes(cls, problem: Problem) -> list[Size]:
         return codegen_sizes(problem)
+
+    @classmethod
+    def project(cls, problem: Problem) -> tuple[str, dict[str, str], str]:
+        """The C name, the files of `hilo codegen` (embedded/c_project.py) and what they solve."""
+        name, cg = solver_name(problem.spec), problem.spec.codegen
+        files = render_project(condense_controller(problem), name, source_text(problem.spec.name, problem.sha256),
+                               Settings.from_spec(cg))
+        return name, files, f"{cg.method}, {cg.precision}"
+
+    @classmethod
+    def board_set_point(cls, problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+        """The board solves in deviations from the set point."""
+        return set_point(problem.spec.controller, problem.model, problem.smap)
+
+    @classmethod
+    def reference_controller(cls, problem: Problem):
+        """The exact sparse QP (daqp) on the host."""
+        return LinearMPC(linear_mpc_data(problem), "daqp")
+
+    def host_input(self, dx: np.ndarray) -> np.ndarray:
+        """The input the host build of the generated solver gives at the deviation dx."""
+        U, _, _ = self.solver.solve(dx)
+        return U[:self.nu] + self.ur
 
     def solve(self, x: np.ndarray, t: float = 0.0, z0=None) -> tuple[np.ndarray, SolveInfo]:
         dx = np.asarray(x, float) - self.xr

@@ -13,7 +13,7 @@ import numpy as np
 from hilo_cli.embedded.codegen import Settings, render
 from hilo_cli.embedded.toolchain import STRICT, compile_library
 
-STATUS = {0: "solved", 1: "iteration limit", 2: "infeasible"}
+STATUS = {0: "solved", 1: "iteration limit", 2: "infeasible", 3: "not finite"}
 
 
 def build_library(files: dict[str, str], name: str) -> Path:

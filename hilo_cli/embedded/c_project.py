@@ -1,8 +1,8 @@
 """The files of the folder `hilo codegen` emits (rendered here, written by codegen.write): the solver
-(<name>.h/.c), the serial protocol (<name>_link.h/.c), a host board on standard input/output, a bare-metal
-Cortex-M4F firmware for the MPS2 AN386 board (startup code, linker script, main), an Arduino sketch with
-copies of the same sources, a Makefile and a CMakeLists.txt. Everything is rendered from templates/ with
-StrictUndefined and is deterministic."""
+(<name>.h/.c; or a learned law's forward pass, embedded/network.py), the serial protocol (<name>_link.h/.c),
+a host board on standard input/output, a bare-metal Cortex-M4F firmware for the MPS2 AN386 board (startup
+code, linker script, main), an Arduino sketch with copies of the same sources, a Makefile and a
+CMakeLists.txt. Everything is rendered from templates/ with StrictUndefined and is deterministic."""
 
 from __future__ import annotations
 
@@ -21,9 +21,23 @@ def ram_estimate(ctx: dict) -> int:
 
 
 def render_project(qp, name: str, source: str, settings: Settings) -> dict[str, str]:
-    """Every file of the project by its path in the folder."""
+    """Every file of the project of a condensed QP's solver by its path in the folder."""
     ctx = context(qp, name, source, settings)
     ctx["ram_estimate"] = ram_estimate(ctx)
+    return project_files(ctx)
+
+
+def render_law_project(net, name: str, source: str, precision: str) -> dict[str, str]:
+    """Every file of the project of a learned law (embedded/network.py's LawNetwork): the same board project,
+    firmware and protocol around the law's forward pass."""
+    from hilo_cli.embedded.network import law_context
+
+    return project_files(law_context(net, name, source, precision))
+
+
+def project_files(ctx: dict) -> dict[str, str]:
+    """The project around the solver or law of ``ctx`` (the context of its templates)."""
+    name = ctx["name"]
     env = environment()
     solver = render_solver(env, ctx)
     solver[f"{name}_link.h"] = env.get_template("hilo_link.h.j2").render(**ctx)

@@ -20,7 +20,10 @@ import numpy as np
 from hilo_cli import __version__
 
 SOLVER_TEMPLATE = {"fgm": "hilo_mpc_fgm.c.j2", "dual_active_set": "hilo_mpc_das.c.j2"}
-METHOD_CODE = {"fgm": 0, "dual_active_set": 1}  # as the board reports it in INFO
+# as the board reports it in INFO; "ann": a learned law's forward pass (embedded/network.py)
+METHOD_CODE = {"fgm": 0, "dual_active_set": 1, "ann": 2}
+HEADER_TEMPLATE = {"ann": "hilo_ann.h.j2"}  # the others: hilo_mpc.h.j2
+SOURCE_TEMPLATE = {**SOLVER_TEMPLATE, "ann": "hilo_ann.c.j2"}
 NTOP = 11  # dual active set: violated rows kept from a full check (bench/das_distributions.py: the worst median
 # over its boxes and seeds was lowest at 11 of 6, 8, 9, 10, 11, 12, 16)
 BOUND_MARGIN = 10  # dual active set: infeasible once the summed dual gains pass 10 times the weak-duality bound
@@ -86,7 +89,7 @@ def _common(qp, name: str, source: str, precision: str) -> dict:
     return {"name": name, "version": __version__, "source": source, "prefix": name.upper(), "header": f"{name}.h",
             "guard": f"{name.upper()}_H", "real": "double" if precision == "double" else "float",
             "nx": nx, "nu": nv // N, "N": N, "nv": nv, "m": m, "rows_per_stage": (m // N) if m % N == 0 else 0,
-            "affine": qp.affine}
+            "affine": qp.affine, "libm": False}
 
 
 def _bounded(v, precision):
@@ -211,11 +214,11 @@ def render(qp, name: str, source: str, precision: str | None = None,
 
 
 def render_solver(env, ctx: dict) -> dict[str, str]:
-    """<name>.h and <name>.c from a context (the method's template)."""
+    """<name>.h and <name>.c from a context (the method's templates: a QP solver's or a learned law's)."""
     name = ctx["name"]
     method = next(m for m, code in METHOD_CODE.items() if code == ctx["method_code"])
-    return {f"{name}.h": env.get_template("hilo_mpc.h.j2").render(**ctx),
-            f"{name}.c": env.get_template(SOLVER_TEMPLATE[method]).render(**ctx)}
+    return {f"{name}.h": env.get_template(HEADER_TEMPLATE.get(method, "hilo_mpc.h.j2")).render(**ctx),
+            f"{name}.c": env.get_template(SOURCE_TEMPLATE[method]).render(**ctx)}
 
 
 def earlier_output(folder: Path, files: dict[str, str]) -> bool:

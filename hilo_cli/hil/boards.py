@@ -13,19 +13,17 @@ import time
 import tty
 from pathlib import Path
 
-from hilo_cli.control.condensing import condense_controller
-from hilo_cli.embedded.c_project import render_project
-from hilo_cli.embedded.codegen import Settings, solver_name, source_text, write
+from hilo_cli.control.base import generated_kind
+from hilo_cli.embedded.codegen import write
 from hilo_cli.errors import BoardError
 
 INSTRUCTIONS_PER_TICK = 40.0  # mps2: 25 MHz SysTick, one instruction per ns under -icount shift=0
 
 
 def generate(problem, folder: Path) -> str:
-    """Writes the codegen project of the spec into folder; returns the C name."""
-    name = solver_name(problem.spec)
-    files = render_project(condense_controller(problem), name, source_text(problem.spec.name, problem.sha256),
-                           Settings.from_spec(problem.spec.codegen))
+    """Writes the codegen project of the spec (its linear MPC or its learned law) into folder; returns the C
+    name."""
+    name, files, _ = generated_kind(problem.spec.controller).project(problem)
     write(files, folder)
     return name
 

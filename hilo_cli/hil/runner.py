@@ -1,8 +1,9 @@
 """Runner: hardware-in-the-loop. The host simulates the spec's plant (nonlinear if the model is), sends each
 state to a board over a serial link, applies the input the board sends back, and records the round trip, the
 board's solve ticks and iterations. The results are those of `hilo run` plus hil.json: the link's statistics,
-the timing, and two comparisons: with the exact MPC on the host (a closed loop of its own) and with the host
-build of the same generated code on the very states the board saw."""
+the timing, and two comparisons: with the host's own controller (a closed loop of its own: the exact MPC, or a
+learned law's CasADi expression) and with the host build of the same generated code on the very states the
+board saw."""
 
 from __future__ import annotations
 
@@ -11,10 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hilo_cli.control.base import SolveInfo
-from hilo_cli.control.generated import GeneratedMPC
-from hilo_cli.control.linear_design import set_point
-from hilo_cli.control.lmpc import LinearMPC, linear_mpc_data
+from hilo_cli.control.base import SolveInfo, generated_kind
 from hilo_cli.embedded.binding import STATUS
 from hilo_cli.embedded.codegen import METHOD_CODE
 from hilo_cli.errors import LinkError
@@ -30,7 +28,7 @@ class BoardController:
     """The controller interface (solve(x, t, z) -> (u, SolveInfo)) over a Link to a board."""
 
     def __init__(self, problem, link: Link, instructions_per_tick: float | None = None):
-        self.xr, self.ur = set_point(problem.spec.controller, problem.model, problem.smap)
+        self.xr, self.ur = generated_kind(problem.spec.controller).board_set_point(problem)
         self.link = link
         self.info = link.info or link.hello()
         m = problem.model
@@ -64,20 +62,20 @@ def _stats(v) -> dict:
 
 def host_build_difference(problem, sent: list[np.ndarray], board_u: np.ndarray) -> float:
     """max |u_board - u_host| with the host build of the same generated code fed the same states in order."""
-    gen = GeneratedMPC(problem)
+    gen = generated_kind(problem.spec.controller).from_problem(problem)
     worst = 0.0
     for dx, ub in zip(sent, board_u):
-        U, _, _ = gen.solver.solve(dx)
-        worst = max(worst, float(np.max(np.abs(U[:len(ub)] + gen.ur - ub))))
+        worst = max(worst, float(np.max(np.abs(gen.host_input(dx) - ub))))
     return worst
 
 
 def exact_loop(problem):
-    """The closed loop of the same spec with the exact sparse QP (daqp) on the host."""
-    return run_closed_loop(problem, controller=LinearMPC(linear_mpc_data(problem), "daqp"))
+    """The closed loop of the same spec with the host's own controller: the exact sparse QP (daqp) of linear
+    MPC, a learned law's CasADi expression."""
+    return run_closed_loop(problem, controller=generated_kind(problem.spec.controller).reference_controller(problem))
 
 
-def comparison_plot(problem, res, ref, path: Path) -> None:
+def comparison_plot(problem, res, ref, path: Path, label: str = "exact MPC (host)") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -89,11 +87,11 @@ def comparison_plot(problem, res, ref, path: Path) -> None:
     for ax, name in zip(np.atleast_1d(axes), names):
         if name in m.states:
             i = m.states.index(name)
-            ax.plot(ref.t, ref.X[:, i], "k-", lw=1.5, label="exact MPC (host)")
+            ax.plot(ref.t, ref.X[:, i], "k-", lw=1.5, label=label)
             ax.plot(res.t, res.X[:, i], "C1--", lw=1.2, label="board")
         else:
             i = m.inputs.index(name)
-            ax.step(ref.t[:-1], ref.U[:, i], "k-", where="post", lw=1.5, label="exact MPC (host)")
+            ax.step(ref.t[:-1], ref.U[:, i], "k-", where="post", lw=1.5, label=label)
             ax.step(res.t[:-1], res.U[:, i], "C1--", where="post", lw=1.2, label="board")
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
@@ -111,6 +109,7 @@ def run_hil(problem, link: Link, out_dir: Path, instructions_per_tick: float | N
     res = run_closed_loop(problem, controller=ctrl)
     ref = exact_loop(problem)
     n = min(res.steps, ref.steps)
+    section, ref_cost, label = generated_kind(problem.spec.controller).HIL_REFERENCE
     report = {
         "board": board,
         "board_info": {"nx": ctrl.info.nx, "nu": ctrl.info.nu, "N": ctrl.info.N, "real_bytes": ctrl.info.real_bytes,
@@ -120,9 +119,9 @@ def run_hil(problem, link: Link, out_dir: Path, instructions_per_tick: float | N
         "board_ticks": _stats(res.extra.get("board_ticks", [])),
         "board_iterations": _stats(res.extra.get("board_iterations", [])),
         "board_instructions": _stats(res.extra["board_instructions"]) if "board_instructions" in res.extra else None,
-        "vs_exact_mpc": {
+        section: {
             "closed_loop_cost": closed_loop_cost(problem, res),
-            "exact_closed_loop_cost": closed_loop_cost(problem, ref),
+            ref_cost: closed_loop_cost(problem, ref),
             "max_abs_u_difference": float(np.max(np.abs(res.U[:n] - ref.U[:n]), initial=0.0)),
             "max_abs_x_difference": float(np.max(np.abs(res.X[:n + 1] - ref.X[:n + 1]), initial=0.0))},
         "vs_host_build": {"max_abs_u_difference": host_build_difference(problem, ctrl.sent, res.U)},
@@ -133,7 +132,7 @@ def run_hil(problem, link: Link, out_dir: Path, instructions_per_tick: float | N
         (folder / "hil.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
         if plots and res.steps:
             (folder / "plots").mkdir(exist_ok=True)
-            comparison_plot(problem, res, ref, folder / "plots" / "hil_vs_exact.png")
+            comparison_plot(problem, res, ref, folder / "plots" / "hil_vs_exact.png", label)
 
     summ = write_results(problem, res, out_dir, plots=plots, more=more)
     return {"summary": summ, "result": res, "report": report}

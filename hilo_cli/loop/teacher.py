@@ -104,14 +104,19 @@ def _ask_in_worker(spec, smap, path, sha256: str, name: str, starts: np.ndarray)
 
 def _workers(problem, comp, n_starts: int) -> int:
     """Processes to ask the teacher in: the plan's workers, or (auto) the machine's cores when there are at least
-    8 loops or 200 states; 1 when the teacher's problem needs trained components (they stay in this process)."""
+    8 loops or 200 states; 1 when the teacher's problem needs trained components (they stay in this process) or
+    this process may not have children."""
     s = comp.teacher.samples
     if s.workers is not None:
         wanted = s.workers
     else:
         enough = n_starts >= (8 if s.kind == "trajectories" else 200)
         wanted = (os.cpu_count() or 1) if enough else 1
-    return 1 if problem.trained else max(1, min(wanted, n_starts))
+    import multiprocessing
+
+    if problem.trained or multiprocessing.current_process().daemon:  # a daemon (a suite's, a pool's) has no children
+        return 1
+    return max(1, min(wanted, n_starts))
 
 
 def sample_teacher(problem, name: str, comp) -> tuple[Dataset, dict]:

@@ -1,5 +1,6 @@
 """Spec model of the `codegen:` section: which embedded solver `hilo codegen` (and the `generated` QP solver
-of linear MPC) emits, in what precision and with which iteration bound."""
+of linear MPC) emits, in what precision and with which iteration bound; a learned law's C takes its precision
+and name."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from hilo_cli.spec.base import Strict
 
 
 class Codegen(Strict):
-    """The C solver generated for an lmpc controller (condensed QP, no heap, fixed iteration bound)."""
+    """The C solver generated for an lmpc controller (condensed QP, no heap, fixed iteration bound), or the C
+    forward pass of a learned controller's law (which reads precision and name only)."""
 
     method: Literal["dual_active_set", "fgm"] = Field(
         "dual_active_set", description="dual_active_set: exact dual active-set method on the condensed QP (fast "

@@ -293,6 +293,15 @@ class PID(Strict):
                                         "Default: sqrt(Ti*Td), or Ti without derivative action.")
 
 
+class LawSolver(Strict):
+    """How a learned law is evaluated in the loop."""
+
+    name: Literal["casadi", "generated"] = Field(
+        "casadi", description="casadi: the network's CasADi expression (double); generated: the C forward pass "
+                              "hilo codegen writes for it (codegen.precision), compiled with the system compiler "
+                              "and called through ctypes, the code a board runs. Default: casadi.")
+
+
 class LearnedController(Strict):
     """A control law learned by a network (an ann of learned: trained on a teacher's samples): u = law(inputs),
     projected onto the input bounds."""
@@ -305,6 +314,8 @@ class LearnedController(Strict):
                                              "report in summary.json the closed-loop cost ratio, the largest "
                                              "|u - u_teacher| along the learned loop and both constraint "
                                              "violations. Default: false.")
+    solver: LawSolver = Field(default_factory=LawSolver, description="How the law is evaluated: casadi, or "
+                              "generated (the C of hilo codegen). Default: casadi.")
 
 
 Controller = Annotated[Union[NMPC, LMPC, LQR, PID, LearnedController], Field(discriminator="type")]

@@ -94,4 +94,5 @@ class Spec(Strict):
                                          "Default: none.")
     simulation: Simulation = Field(default_factory=Simulation, description="Closed-loop settings.")
     codegen: Codegen = Field(default_factory=Codegen, description="The embedded C solver of an lmpc "
-                             "controller (hilo codegen, hilo hil, and the lmpc solver 'generated').")
+                             "controller, or the C forward pass of a learned law (precision and name only) "
+                             "(hilo codegen, hilo hil, and the solver 'generated').")
