@@ -15,7 +15,7 @@ PKG = ROOT / "hilo_cli"
 
 # package -> the packages it may import (its own modules always); "core" is hilo_cli/__init__.py and errors.py
 LAYERS = ["core", "load", "spec", "lang", "model", "learning", "ocp", "embedded", "control", "estimation", "loop",
-          "output", "hil", "cli"]
+          "output", "hil", "suites", "classroom", "cli"]
 ALLOWED = {
     "core": set(),
     "load": {"core"},
@@ -32,6 +32,12 @@ ALLOWED = {
     "output": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "control", "loop"},
     "hil": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control", "loop",
             "output"},
+    # many runs of specs (suites, goldens, sweeps): the runners and writers below, never the command line
+    "suites": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control", "loop",
+               "output"},
+    # grading a class (hilo grade): each submission run in a sandboxed process by the runners and writers below
+    "classroom": {"core", "load", "spec", "lang", "model", "learning", "ocp", "estimation", "embedded", "control",
+                  "loop", "output"},
     "cli": set(LAYERS) - {"cli"},
     "main": {"cli"},
 }

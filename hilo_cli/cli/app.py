@@ -21,7 +21,7 @@ import warnings
 
 import typer
 
-from hilo_cli.cli import codegen, estimate, hil, linearize, run, schema, train, validate
+from hilo_cli.cli import codegen, estimate, grade, hil, linearize, run, schema, suite, sweep, train, validate
 from hilo_cli.cli.common import report
 from hilo_cli.errors import (
     EXIT_INTERNAL_ERROR,
@@ -82,8 +82,12 @@ def guarded(command):
     return run_command
 
 
-for module in (validate, train, run, estimate, linearize, codegen, hil):
+for module in (validate, train, run, estimate, linearize, codegen, hil, sweep, grade):
     app.command(module.NAME)(guarded(module.command))
+suite_app = typer.Typer(no_args_is_help=True, help="Many specs against their golden results (CI regression).")
+suite_app.command("run")(guarded(suite.run_command))
+suite_app.command("update")(guarded(suite.update_command))
+app.add_typer(suite_app, name=suite.NAME)
 app.command("schema")(guarded(schema.schema_command))
 app.command("docs")(guarded(schema.docs_command))
 
