@@ -40,7 +40,7 @@ def chi2_band(values, dof: int) -> dict:
     over the steps that have one, and its two-sided 95% bounds; ``not_finite`` counts the steps whose value is
     infinite or missing (a singular or unknown covariance, a diverged estimate): with any, the estimator is not
     called consistent (inside_95 false)."""
-    from scipy.stats import chi2
+    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k / 2, q), without scipy.stats' import
 
     v = np.asarray(values, dtype=float)
     bad = int(np.sum(~np.isfinite(v)))
@@ -50,7 +50,7 @@ def chi2_band(values, dof: int) -> dict:
         return {"average": None, "lower_95": None, "upper_95": None, "inside_95": None if not bad else False,
                 "steps": 0, "not_finite": bad, "dof": dof}
     avg = float(v.mean())
-    lo, hi = float(chi2.ppf(0.025, K * dof) / K), float(chi2.ppf(0.975, K * dof) / K)
+    lo, hi = float(2 * gammaincinv(K * dof / 2, 0.025) / K), float(2 * gammaincinv(K * dof / 2, 0.975) / K)
     return {"average": avg, "lower_95": lo, "upper_95": hi, "inside_95": bool(lo <= avg <= hi) and not bad,
             "steps": K, "not_finite": bad, "dof": dof}
 

@@ -11,7 +11,9 @@ from typing import Callable
 
 from hilo_cli.suites.runner import Item, Outcome, run_item
 
-PRELOAD = ["hilo_cli.suites.runner", "hilo_cli.loop.closed_loop", "hilo_cli.output.results", "casadi", "numpy"]
+PRELOAD = ["hilo_cli.suites.runner", "hilo_cli.loop.problem", "hilo_cli.loop.closed_loop", "hilo_cli.loop.estimators",
+           "hilo_cli.estimation.kalman", "hilo_cli.output.results", "hilo_cli.output.folder", "scipy.special",
+           "scipy.linalg", "casadi", "numpy"]
 
 
 def _child(item: Item, conn) -> None:
