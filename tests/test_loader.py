@@ -124,3 +124,20 @@ def test_paths_may_not_leave_the_spec_folder(tmp_path):
 def test_missing_spec_file():
     with pytest.raises(SpecError, match="no such file"):
         load_file(Path("does/not/exist.yaml"))
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".json"])
+def test_brackets_nested_past_the_parsers_recursion_are_one_located_line(tmp_path, suffix):
+    """20,000 nested brackets overflow PyYAML's and json's recursion before hilo's depth check: still one
+    line at the bracket that passes 64 levels, exit 2."""
+    from typer.testing import CliRunner
+
+    from hilo_cli.cli.app import app
+
+    body = "[" * 20000 + "]" * 20000
+    text = f'{{"hilo": 1, "name": "x", "model": {body}}}' if suffix == ".json" else f"hilo: 1\nname: x\nmodel: {body}\n"
+    (tmp_path / f"deep{suffix}").write_text(text)
+    r = CliRunner().invoke(app, ["validate", str(tmp_path / f"deep{suffix}")])
+    lines = r.output.strip().splitlines()
+    assert r.exit_code == 2 and len(lines) == 1 and "nesting deeper than 64 levels" in lines[0], r.output
+    assert f"deep{suffix}:{1 if suffix == '.json' else 3}:" in lines[0]

@@ -173,6 +173,22 @@ class _Builder:
             raise _err(f"{_shown(v)} is not a number", node.start_mark, self.smap.file) from None
 
 
+def _too_deep(text: str, file: str) -> Location:
+    """Where the brackets of flow collections first nest deeper than MAX_DEPTH (quotes ignored), else 1:1."""
+    depth, line, col = 0, 1, 0
+    for ch in text:
+        col += 1
+        if ch == "\n":
+            line, col = line + 1, 0
+        elif ch in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                return Location(file, line, col)
+        elif ch in "]}":
+            depth -= 1
+    return Location(file, 1, 1)
+
+
 def parse_text(text: str, file: str, json_mode: bool = False) -> tuple[Any, SourceMap]:
     """Parse spec text; ``file`` is only used in messages."""
     if json_mode:
@@ -183,6 +199,9 @@ def parse_text(text: str, file: str, json_mode: bool = False) -> tuple[Any, Sour
                             hint="check commas, quotes and brackets near this place") from None
         except ValueError:  # a number of more digits than Python converts: the reader below locates it
             pass
+        except RecursionError:
+            raise SpecError(f"nesting deeper than {MAX_DEPTH} levels", _too_deep(text, file),
+                            hint="a spec nests a few levels of mappings and lists") from None
         text = text.replace("\t", " ")  # valid JSON has no raw tab inside strings; YAML refuses tabs
     smap = SourceMap(file, text)
     try:
@@ -205,6 +224,9 @@ def parse_text(text: str, file: str, json_mode: bool = False) -> tuple[Any, Sour
                    hint="check indentation (spaces, not tabs), colons and quotes") from None
     except yaml.YAMLError as e:
         raise SpecError(f"YAML error: {e}", Location(file)) from None
+    except RecursionError:  # PyYAML composes nested collections recursively, before _Builder's depth check
+        raise SpecError(f"nesting deeper than {MAX_DEPTH} levels", _too_deep(text, file),
+                        hint="a spec nests a few levels of mappings and lists") from None
     if node is None:
         raise SpecError("the file is empty", Location(file, 1, 1), hint="a spec starts with 'hilo: 1'")
     data = _Builder(smap).build(node, ())
