@@ -261,7 +261,7 @@ def hostile_submissions(folder: Path, pwned: Path) -> dict:
         f"{c}: &{c} [{', '.join(['*' + p] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi"))
     put("alias_bomb", laughs, "spec_error", "alias bomb")
     put("recursive_alias", "controller: &c {type: lqr, Q: *c}\n", "spec_error", "recursive alias")
-    put("deep_nesting", "controller: " + "[" * 20000 + "]" * 20000 + "\n", "spec_error", "nested too deeply")
+    put("deep_nesting", "controller: " + "[" * 20000 + "]" * 20000 + "\n", "spec_error", "nesting deeper than 64 levels")
     put("python_tag", f"controller: !!python/object/apply:os.system ['touch {pwned}']\n", "spec_error",
         "is not allowed in a spec")
     put("binary", bytes(range(256)) * 40, "spec_error", "not UTF-8")

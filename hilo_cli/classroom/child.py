@@ -34,20 +34,6 @@ class _Refused(Exception):
         self.err = err
 
 
-def _deepest(text: str, shown: str, limit: int = 64):
-    """Where brackets of a flow collection first nest deeper than ``limit`` (quotes ignored), else line 1."""
-    from hilo_cli.errors import Location
-
-    depth, line, start = 0, 1, 0
-    for i, ch in enumerate(text):
-        if ch == "\n":
-            line, start = line + 1, i + 1
-        depth += (ch in "[{") - (ch in "]}")
-        if depth > limit:
-            return Location(shown, line, i - start + 1)
-    return Location(shown, 1, 1)
-
-
 def _load(job: dict):
     """The merged spec, built and within hilo's size limits (what `hilo run` checks before its loop)."""
     from hilo_cli.classroom.merge import PrefixedMap, check_mapping, merge_submission
@@ -70,11 +56,7 @@ def _load(job: dict):
         line, column = raw.count(b"\n", 0, e.start) + 1, e.start - (raw.rfind(b"\n", 0, e.start) + 1) + 1
         raise SpecError(f"not UTF-8 text (byte {e.start}); a submission is a YAML file",
                         Location(shown, line, column)) from None
-    try:
-        sub, smap = parse_text(text, shown, job["submission_json"])
-    except RecursionError:  # PyYAML composes nested collections recursively, before hilo's depth limit counts
-        raise SpecError("nested too deeply to be read (more levels than Python's recursion limit; a spec may have "
-                        "64)", _deepest(text, shown)) from None
+    sub, smap = parse_text(text, shown, job["submission_json"])  # too deep a nesting is its SpecError too
     check_mapping(sub, smap, [tuple(p) for p in job["open"]])
     try:
         data, mmap = merge_submission(base, bmap, sub, smap, [tuple(p) for p in job["open"]])
