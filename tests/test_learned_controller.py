@@ -112,6 +112,8 @@ BAD = [
     (("controller: {type: lqr, Q: [100, 100], R: 10}", "controller: {type: lqr, Q: [100, 100, 1], R: 10}"),
      "learned.law.teacher.controller.Q"),
     (("controller: {type: lqr, Q: [100, 100], R: 10}", "file: nowhere.yaml"), "nowhere.yaml"),
+    (("controller: {type: learned, law: law}", "controller: {type: learned, law: law, compare: true}\nx: 1"),
+     "unknown key 'x'"),
 ]
 
 
@@ -175,6 +177,8 @@ def test_a_terminal_weight_dare_is_the_riccati_solution_of_the_zoh_model():
     bad = spec.replace("{var: u, ref: 2, weight: 10}", "{var: u, ref: 2, weight: dare}")
     with pytest.raises(Exception, match="weight dare is for a terminal cost term"):
         problem_from_text(bad)
+    with pytest.raises(Exception, match="weight dare needs a reference of x0 that is a number"):
+        problem_from_text(spec.replace("ref: [0, 1], weight: dare", "ref: [0, x0], weight: dare"))
 
 
 def test_the_teacher_asked_in_two_processes_gives_the_same_samples(tmp_path):

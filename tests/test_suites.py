@@ -175,7 +175,7 @@ def test_a_sweep_is_the_runs_one_by_one(tmp_path):
     with open(tmp_path / "sw" / "sweep.csv") as f:
         rows = list(csv.DictReader(f))
     assert [(row["controller.kp"], row["model.parameters.K"]) for row in rows] == \
-        [(kp, k) for kp in ("0.5", "1.5") for k in ("1.0", "2.0", "3.0")]
+        [(kp, k) for kp in ("0.5", "1.5") for k in ("1", "2", "3")]  # integral points stay integers
     costs = set()
     for row in rows[::5]:
         out = tmp_path / f"one_{row['run']}"
@@ -188,3 +188,30 @@ def test_a_sweep_is_the_runs_one_by_one(tmp_path):
     assert len(costs) == 2 and (tmp_path / "sw" / "sweep.png").stat().st_size > 5000
     r = cli("sweep", spec, "--grid", "controller.kp", "--out", tmp_path / "bad")
     assert r.exit_code == 2 and "write KEY=v1,v2" in r.output
+
+
+def test_failed_runs_unreadable_goldens_and_bad_paths(tmp_path):
+    """A run that fails is a FAIL and never becomes a golden; a golden edited into garbage is a FAIL line, not
+    the end of the suite; bad output paths and Dask addresses are refused before anything runs (exit 2)."""
+    suite = copy_problems(tmp_path / "p", ["pid_fopdt.yaml", "lqr_cartpole.yaml"])
+    assert cli("suite", "update", suite, "--work", tmp_path / "w").exit_code == 0
+    spec = suite / "pid_fopdt.yaml"
+    (suite / "lqr_cartpole.yaml.golden" / "golden.json").write_text("garbage{")
+    spec.write_text(spec.read_text().replace("controller:", "simulation_bad: 1\ncontroller:", 1))
+    r = cli("suite", "run", suite, "--work", tmp_path / "w")
+    assert r.exit_code == 2 and "ERROR pid_fopdt" in r.output and "FAIL  lqr_cartpole" in r.output, r.output
+    assert "is unreadable (JSONDecodeError" in r.output
+    failing = PROBLEMS.joinpath("lmpc_double_integrator.yaml").read_text().replace("steps: 120", "steps: 5")
+    (suite / "pid_fopdt.yaml").write_text(PROBLEMS.joinpath("pid_fopdt.yaml").read_text())
+    (suite / "lmpc.yaml").write_text(failing.replace("  x0: {pos: 2, vel: 0}", "  x0: {pos: 2, vel: 0.9}"))
+    r = cli("suite", "update", suite / "lmpc.yaml", "--work", tmp_path / "w")
+    if r.exit_code == 2:  # the run failed (the start lies outside |vel| <= 0.6): no golden written
+        assert "not written, the golden kept (the run failed" in r.output and not (suite / "lmpc.yaml.golden").exists()
+    for args, says in ((["--junit", tmp_path / "no" / "j.xml"], "--junit"), (["--work", spec], "--work"),
+                       (["--dask", "garbage"], "--dask garbage")):
+        r = cli("suite", "run", suite / "pid_fopdt.yaml", *args)
+        assert r.exit_code == 2 and says in r.output, r.output
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("precious")
+    r = cli("suite", "run", suite / "pid_fopdt.yaml", "--work", tmp_path / "w", "--report", tmp_path / "mine")
+    assert r.exit_code == 2 and (tmp_path / "mine" / "notes.txt").read_text() == "precious"

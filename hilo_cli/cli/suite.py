@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 from typing import List, Optional
@@ -30,6 +31,22 @@ def _outcomes(targets, jobs, dask, work, quiet):
     return items, tol, outcomes, time.perf_counter() - begun
 
 
+def _check_paths(work: Path, junit: Path | None, report: Path | None) -> None:
+    """The output paths, before anything runs."""
+    from hilo_cli.errors import SpecError
+
+    if work.exists() and not work.is_dir():
+        raise SpecError(f"--work {work}: a file, not a folder", hint="name a folder (it is created)")
+    if junit is not None and (junit.is_dir() or not junit.parent.is_dir()):
+        raise SpecError(f"--junit {junit}: " + ("a folder" if junit.is_dir() else f"no folder {junit.parent}"),
+                        hint="name a file in an existing folder")
+    if report is not None and report.exists():
+        index = report / "index.html"
+        if not report.is_dir() or any(p.name != "index.html" for p in report.iterdir()) or \
+                (index.is_file() and "<title>hilo suite</title>" not in index.read_text(errors="replace")[:2000]):
+            raise SpecError(f"--report {report}: not a report folder hilo wrote", hint="name a new folder")
+
+
 def verdicts(items, tol, outcomes) -> list[tuple]:
     """(name, 'pass' | 'fail' | 'error', message, seconds) per item."""
     from hilo_cli.suites.golden import Tolerance, compare, deterministic
@@ -41,8 +58,16 @@ def verdicts(items, tol, outcomes) -> list[tuple]:
             out.append((item.name, "error", o.message, o.seconds))
         elif o.kind != "ran":
             out.append((item.name, "fail", f"{o.kind.replace('_', ' ')}: {o.message}", o.seconds))
+        elif o.summary.get("status") != "completed" or not o.summary.get("success"):
+            out.append((item.name, "fail", f"the run failed ({o.summary.get('status')}): "
+                        f"{o.summary.get('message') or 'a solver step failed'}", o.seconds))
         else:
-            v = compare(o.table, deterministic(o.summary), item.golden, item.tolerance, default)
+            try:
+                v = compare(o.table, deterministic(o.summary), item.golden, item.tolerance, default)
+            except (OSError, ValueError, TypeError, AttributeError, KeyError) as e:  # a golden edited by hand
+                out.append((item.name, "fail", f"the golden in {item.golden} is unreadable ({type(e).__name__}: "
+                            f"{str(e)[:200]}); hilo suite update writes it again", o.seconds))
+                continue
             out.append((item.name, "pass" if v.ok else "fail", v.message, o.seconds))
     return out
 
@@ -56,6 +81,7 @@ def run_command(targets: List[str] = Targets, jobs: int = Jobs, dask: Optional[s
 
     One line per spec: PASS, FAIL (the worst column and step) or ERROR (the spec error), then the total. Exit
     0: all pass; 1: a regression or a failed run; 2: a spec error."""
+    _check_paths(work, junit, report)
     items, tol, outcomes, seconds = _outcomes(targets, jobs, dask, work, quiet)
     results = verdicts(items, tol, outcomes)
     for name, verdict, message, secs in results:
@@ -82,13 +108,20 @@ def update_command(targets: List[str] = Targets, jobs: int = Jobs, dask: Optiona
     Specs with errors keep their goldens (exit 2)."""
     from hilo_cli.suites.golden import write_golden
 
+    _check_paths(work, None, None)
     items, _, outcomes, seconds = _outcomes(targets, jobs, dask, work, False)
     errors = 0
     for item, o in zip(items, outcomes):
-        if o.kind == "ran":
-            typer.echo(f"{item.name}: {write_golden(item.golden, o.table, o.summary)}")
+        if o.kind == "ran" and o.summary.get("status") == "completed" and o.summary.get("success"):
+            try:
+                typer.echo(f"{item.name}: {write_golden(item.golden, o.table, o.summary)}")
+            except (ValueError, TypeError, AttributeError, KeyError, UnicodeDecodeError):  # an unreadable old one
+                shutil.rmtree(item.golden, ignore_errors=True)
+                typer.echo(f"{item.name}: {write_golden(item.golden, o.table, o.summary)} (the old one was unreadable)")
         else:
             errors += 1
-            typer.echo(f"{item.name}: not written ({o.kind.replace('_', ' ')}: {o.message})")
+            why = f"the run failed: {o.summary.get('message')}" if o.kind == "ran" else \
+                f"{o.kind.replace('_', ' ')}: {o.message}"
+            typer.echo(f"{item.name}: not written, the golden kept ({why})")
     typer.echo(f"{len(items)} specs, {len(items) - errors} goldens written in {seconds:.1f} s")
     raise typer.Exit(2 if errors else 0)

@@ -23,11 +23,17 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
             dask: Optional[str] = typer.Option(None, "--dask", metavar="ADDRESS", help="A Dask scheduler instead.")
             ) -> None:
     """Run a spec over a grid of overrides; write one CSV row of summary figures per run and a plot."""
+    from hilo_cli.errors import SpecError
     from hilo_cli.suites import sweep as sw
     from hilo_cli.suites.engine import run_dask, run_local
 
+    if figure not in sw.FIGURES:
+        raise SpecError(f"--plot {figure}: not a figure of the sweep", hint=f"one of {', '.join(sw.FIGURES)}")
     out = out if out is not None else Path("results") / f"{spec.stem}-sweep"
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / sw.MARKER).is_file())):
+        raise SpecError(f"--out {out}: not a folder hilo sweep wrote", hint="name a new folder")
     out.mkdir(parents=True, exist_ok=True)
+    (out / sw.MARKER).write_text("written by hilo sweep\n")
     items, keys, combos = sw.sweep_items(spec, grid, out / "runs")
     (out / "runs").mkdir(exist_ok=True)
     begun = time.perf_counter()

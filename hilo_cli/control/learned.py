@@ -48,6 +48,10 @@ class LearnedLaw(ControllerKind):
         """The law, and its teacher as a run would set it up (nothing trained)."""
         _law(problem)
         tp = cls._teacher(problem)
+        if problem.spec.controller.compare and tp is None:
+            raise SpecError("compare: true needs a law trained on a teacher (learned.<law>.teacher)",
+                            problem.smap.locate(("controller", "compare")), "controller.compare",
+                            hint="the law has no teacher to compare with; remove compare")
         if tp is not None and not (tp.model_uses_learned and not tp.trained):
             try:
                 kind_of(tp.spec.controller).check(tp)

@@ -115,6 +115,10 @@ def teacher_problem(problem: Problem, name: str, teacher) -> Problem:
         data, smap2, raw = load_bytes(full)
         spec2 = parse_spec(data, smap2)
         tp = build_problem(spec2, smap2, full, hashlib.sha256(raw).hexdigest(), teachers=False)
+        if spec2.learned:
+            raise SpecError(f"the teacher {teacher.file} has learned components of its own; a teacher file is "
+                            "taught from as it is", problem.smap.locate(where + ("file",)), dotted(where + ("file",)),
+                            hint="give the teacher inline (controller:), or a teacher file without learned:")
         m, tm = problem.model, tp.model
         if tm.states != m.states or tm.inputs != m.inputs or spec2.controller is None \
                 or spec2.controller.type == "learned":

@@ -6,7 +6,6 @@ states would follow an input the teacher did not give)."""
 
 from __future__ import annotations
 
-import copy
 import csv
 import hashlib
 import itertools
@@ -150,14 +149,13 @@ def sample_teacher(problem, name: str, comp) -> tuple[Dataset, dict]:
 
 
 def _with_trained(problem, trained: dict):
-    """The problem whose teachers see the components trained so far."""
-    from hilo_cli.loop.problem import teacher_problem
+    """The problem rebuilt with the components trained so far: its plant and its teachers' models then call
+    them, not their stand-ins."""
+    from hilo_cli.loop.problem import build_problem
 
-    p = copy.copy(problem)
-    p.trained = dict(trained)
-    p.teachers = {n: teacher_problem(p, n, c.teacher) for n, c in problem.spec.learned.items()
-                  if c.teacher is not None}
-    return p
+    if not trained:
+        return problem
+    return build_problem(problem.spec, problem.smap, problem.path, problem.sha256, trained=trained)
 
 
 def taught_fingerprint(problem, name: str, comp, trained: dict) -> str:

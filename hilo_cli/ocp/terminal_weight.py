@@ -15,12 +15,13 @@ from hilo_cli.ocp.constraints import DT
 
 
 def _number(e, model, what: str, smap, path) -> float:
-    fn = ca.Function("ref", [model.t, model.p], [ca.SX(e)])
     try:
+        fn = ca.Function("ref", [model.t, model.p], [ca.SX(e)])
         return float(fn(0.0, model.p_values))
     except RuntimeError:
-        raise SpecError(f"weight dare needs a reference of {what} that is a number (at t = 0)", smap.locate(path),
-                        dotted(path)) from None
+        raise SpecError(f"weight dare needs a reference of {what} that is a number or an expression of t and "
+                        "the parameters (evaluated at t = 0)", smap.locate(path), dotted(path),
+                        hint="give the terminal weight as a matrix") from None
 
 
 def dare_weight(names: list[str], refs: list, stage: ca.SX, references: dict, model, smap, path: tuple) -> np.ndarray:

@@ -72,7 +72,15 @@ def run_dask(items: list[Item], address, on_done: Callable[[Outcome], None] | No
     """On a Dask cluster: ``address`` is a scheduler address or a cluster object (LocalCluster)."""
     from distributed import Client, as_completed
 
-    with Client(address) as client:
+    from hilo_cli.errors import HiloError, SpecError
+
+    try:
+        client = Client(address, timeout="20s")
+    except (ValueError, TypeError) as e:
+        raise SpecError(f"--dask {address}: {e}", hint="give a scheduler address such as tcp://host:8786") from None
+    except OSError as e:
+        raise HiloError(f"--dask {address}: no scheduler answered ({e})") from None
+    with client:
         futures = [client.submit(run_item, it, key=f"hilo-{k}-{it.name}", retries=1, pure=False)
                    for k, it in enumerate(items)]
         index = {f.key: k for k, f in enumerate(futures)}

@@ -15,6 +15,7 @@ from hilo_cli.errors import SpecError
 from hilo_cli.suites.runner import Item
 
 FIGURES = ("closed_loop_cost", "max_constraint_violation", "solver_failures", "steps_completed")
+MARKER = ".hilo-sweep"  # in a folder hilo sweep wrote (it replaces no other)
 MAX_RUNS = 10_000
 
 
@@ -31,7 +32,10 @@ def grid_values(text: str) -> tuple[str, list[str]]:
             raise SpecError(f"--grid '{text}': start:stop:n needs two numbers and a count") from None
         if not 1 <= n <= MAX_RUNS:
             raise SpecError(f"--grid '{text}': n is from 1 to {MAX_RUNS}")
-        return key.strip(), [repr(float(v)) for v in np.linspace(a, b, n)]
+        points = np.linspace(a, b, n)
+        if all(float(p).is_integer() for p in points) and all(v.strip().lstrip("+-").isdigit() for v in parts[:2]):
+            return key.strip(), [str(int(p)) for p in points]  # 1:5:3 is 1, 3, 5 (a horizon is an integer)
+        return key.strip(), [repr(float(v)) for v in points]
     return key.strip(), [v.strip() for v in values.split(",") if v.strip()]
 
 
@@ -45,13 +49,20 @@ def _override(key: str, value: str, data) -> str:
 
 def sweep_items(spec: Path, grids: list[str], work: Path) -> tuple[list[Item], list[str], list[tuple]]:
     from hilo_cli.load.yaml_reader import load_bytes
+    from hilo_cli.loop.problem import load_problem
 
     data, _, _ = load_bytes(spec)
     axes = [grid_values(g) for g in grids]
+    keys = [k for k, _ in axes]
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        raise SpecError(f"--grid {twice[0]} is given twice", hint="give each key once, with all its values")
     combos = list(itertools.product(*[vals for _, vals in axes]))
     if len(combos) > MAX_RUNS:
         raise SpecError(f"the grids make {len(combos):,} runs; at most {MAX_RUNS:,}")
-    keys = [k for k, _ in axes]
+    checked = combos if len(combos) <= 50 else [combos[0], combos[-1]]
+    for combo in checked:  # a key or a value the spec does not take is the sweep's spec error, before any run
+        load_problem(spec, [_override(k, v, data) for k, v in zip(keys, combo)])
     items = [Item(f"run{i:04d}", spec, [_override(k, v, data) for k, v in zip(keys, combo)], work / "none",
                   work / f"run{i:04d}") for i, combo in enumerate(combos)]
     return items, keys, combos
