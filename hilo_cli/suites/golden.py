@@ -105,15 +105,21 @@ def compare(table: dict, summary: dict, golden: Path, spec_tol, default: Toleran
     if not (golden / "trajectory.csv").is_file():
         return Verdict(False, f"no golden results in {golden} (hilo suite update writes them)", math.inf)
     want = read_table((golden / "trajectory.csv").read_text(encoding="utf-8"))
-    missing = [c for c in want if c not in table] + [c for c in table if c not in want]
-    if missing:
-        return Verdict(False, f"column '{missing[0]}' is in one of the run and the golden only", math.inf)
+    lost, new = [c for c in want if c not in table], [c for c in table if c not in want]
+    if lost or new:
+        what = f"the golden has a column '{lost[0]}' that this run lacks" if lost else \
+            f"this run has a column '{new[0]}' that the golden lacks"
+        return Verdict(False, f"{what} (the spec's outputs or references changed?)", math.inf)
     worst = (0.0, -1, "")
     for name in want:
         w = _worst(name, table[name], want[name], Tolerance.of(spec_tol, name, default))
         worst = max(worst, w, key=lambda item: item[0])
     figure = (0.0, -1, "")
     gold = _flat(json.loads((golden / "golden.json").read_text(encoding="utf-8")))
+    for key in _flat(summary):  # a figure the golden lacks (edited away, or new in this hilo) is a difference
+        if key not in gold:
+            figure = max(figure, (math.inf, -1, f"{key}: not in the golden (hilo suite update writes it)"),
+                         key=lambda item: item[0])
     for key, want_v in gold.items():
         got_v = _flat(summary).get(key)
         if isinstance(want_v, (int, float)) and not isinstance(want_v, bool) and isinstance(got_v, (int, float)):

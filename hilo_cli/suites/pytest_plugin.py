@@ -23,12 +23,18 @@ def _globs(config) -> list[str]:
         table = tomllib.loads(pyproject.read_text(encoding="utf-8")).get("tool", {}).get("hilo", {})
     except (tomllib.TOMLDecodeError, OSError):
         return []
-    return [str(g) for g in table.get("specs", [])]
+    specs = table.get("specs", [])
+    if not isinstance(specs, list) or not all(isinstance(g, str) for g in specs):
+        raise pytest.UsageError(f"{pyproject}: [tool.hilo] specs is a list of glob patterns, e.g. "
+                                "specs = [\"specs/*.yaml\"]")
+    return [g for g in specs if g]
 
 
 def pytest_collect_file(file_path: Path, parent):
     rel = file_path.relative_to(Path(str(parent.config.rootpath))).as_posix() \
         if file_path.is_relative_to(Path(str(parent.config.rootpath))) else file_path.name
+    if ".golden/" in rel or file_path.parent.name.endswith(".golden"):  # a golden's own files are not specs
+        return None
     if file_path.name.endswith(SUFFIX) or any(fnmatch.fnmatch(rel, g) for g in _globs(parent.config)):
         return HiloSpecFile.from_parent(parent, path=file_path)
     return None
