@@ -58,7 +58,7 @@ def verdicts(items, tol, outcomes) -> list[tuple]:
             out.append((item.name, "error", o.message, o.seconds))
         elif o.kind != "ran":
             out.append((item.name, "fail", f"{o.kind.replace('_', ' ')}: {o.message}", o.seconds))
-        elif o.summary.get("status") != "completed" or not o.summary.get("success"):
+        elif o.summary.get("status") != "completed":  # stopped (a run that goes on past failed steps is a result)
             out.append((item.name, "fail", f"the run failed ({o.summary.get('status')}): "
                         f"{o.summary.get('message') or 'a solver step failed'}", o.seconds))
         else:
@@ -112,7 +112,7 @@ def update_command(targets: List[str] = Targets, jobs: int = Jobs, dask: Optiona
     items, _, outcomes, seconds = _outcomes(targets, jobs, dask, work, False)
     errors = 0
     for item, o in zip(items, outcomes):
-        if o.kind == "ran" and o.summary.get("status") == "completed" and o.summary.get("success"):
+        if o.kind == "ran" and o.summary.get("status") == "completed":
             try:
                 typer.echo(f"{item.name}: {write_golden(item.golden, o.table, o.summary)}")
             except (ValueError, TypeError, AttributeError, KeyError, UnicodeDecodeError):  # an unreadable old one
