@@ -1,5 +1,6 @@
 """Small helpers shared by the tests: build a problem from spec text, and independent references."""
 
+import csv
 import functools
 from pathlib import Path
 
@@ -212,3 +213,25 @@ model:
   x0: {x1: 0.5, x2: 0}
   discretization: {method: rk4}
 """
+
+
+SMD_MODEL = """hilo: 1
+name: smd
+model:
+  dt: 0.015
+  states: {x0: {}, x1: {}}
+  inputs: {u: {min: -20, max: 15}}
+  equations: |
+    dx0/dt = x1
+    dx1/dt = u - 2*x0 - 0.8*x1
+  x0: {x0: 10, x1: 0}
+"""  # the paper's spring-damper (problems/smd_learned_mpc.yaml's model)
+
+
+def table(path):
+    """A CSV file as columns of floats (an empty cell: NaN)."""
+    import numpy as np
+
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return {k: np.array([float(r[k]) if r[k] else np.nan for r in rows]) for k in rows[0]}

@@ -20,7 +20,7 @@ from hilo_cli.embedded.codegen import write
 from hilo_cli.embedded.network import LawNetwork, fold, render_law
 from hilo_cli.embedded.toolchain import STRICT, compile_library
 
-from helpers import PROBLEMS
+from helpers import PROBLEMS, SMD_MODEL
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 pytest.importorskip("torch")
@@ -283,17 +283,7 @@ def test_cli_codegen_writes_the_law_project(trained_dir, tmp_path, monkeypatch):
                for p in (tmp_path / "o2").rglob("*") if p.is_file())  # deterministic
 
 
-ONNX_SPEC = """hilo: 1
-name: onnx_law
-model:
-  dt: 0.015
-  states: {x0: {}, x1: {}}
-  inputs: {u: {min: -20, max: 15}}
-  equations: |
-    dx0/dt = x1
-    dx1/dt = u - 2*x0 - 0.8*x1
-  x0: {x0: 10, x1: 0}
-learned:
+ONNX_SPEC = SMD_MODEL.replace("name: smd", "name: onnx_law") + """learned:
   law: {type: ann, onnx: law.onnx, inputs: [x0, x1], outputs: [u]}
 controller: {type: learned, law: law}
 simulation: {steps: 50}

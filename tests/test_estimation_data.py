@@ -3,7 +3,6 @@ on a recorded log, and NEES, NIS and the estimator's time per step in summary.js
 an independent reference: the exact solution of a linear ODE under held inputs, filterpy's EKF, a Kalman filter
 written here in numpy, scipy's chi-square quantiles."""
 
-import csv
 import json
 import re
 import shutil
@@ -15,19 +14,13 @@ from typer.testing import CliRunner
 
 from hilo_cli.cli.app import app
 
-from helpers import PROBLEMS
+from helpers import PROBLEMS, table
 
 filterpy_kalman = pytest.importorskip("filterpy.kalman")
 
 
 def cli(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
-
-
-def table(path):
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) if r[k] else np.nan for r in rows]) for k in rows[0]}
 
 
 def write_csv(path, columns: dict, rows: int | None = None):

@@ -1,7 +1,6 @@
 """The estimator in the closed loop from the command line: its estimates are filterpy's on the measurements the
 loop recorded, the noise is reproducible by seed, and bad settings are one located line."""
 
-import csv
 import json
 import re
 
@@ -11,7 +10,7 @@ from typer.testing import CliRunner
 
 from hilo_cli.cli.app import app
 
-from helpers import CSTR
+from helpers import CSTR, table
 
 filterpy_kalman = pytest.importorskip("filterpy.kalman")
 
@@ -30,12 +29,6 @@ simulation:
 
 def cli(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
-
-
-def table(path):
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) if r[k] else np.nan for r in rows]) for k in rows[0]}
 
 
 @pytest.mark.parametrize("kind", ["ekf", "ukf"])

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from hilo_cli.cli.app import app
 from hilo_cli.loop.teacher import sample_states
 
-from helpers import PROBLEMS, problem_from_text
+from helpers import PROBLEMS, SMD_MODEL, problem_from_text
 
 pytest.importorskip("torch")
 
@@ -54,17 +54,7 @@ def test_the_learned_spring_damper_law_ends_at_the_set_point_at_the_teachers_cos
     assert (tmp_path / "o" / "learning" / "law" / "data.csv").read_text() == data.read_text()
 
 
-MODEL = """hilo: 1
-name: smd
-model:
-  dt: 0.015
-  states: {x0: {}, x1: {}}
-  inputs: {u: {min: -20, max: 15}}
-  equations: |
-    dx0/dt = x1
-    dx1/dt = u - 2*x0 - 0.8*x1
-  x0: {x0: 10, x1: 0}
-"""
+MODEL = SMD_MODEL
 
 
 def test_samples_plans_draw_the_states_numpy_draws():

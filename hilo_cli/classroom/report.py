@@ -13,12 +13,11 @@ from __future__ import annotations
 import csv
 import io
 import json
-import shutil
 from pathlib import Path
 
 from hilo_cli.classroom.assignment import Assignment
 from hilo_cli.classroom.grading import STATUS_WORDS, StudentResult
-from hilo_cli.output.folder import check_target, publish, staging
+from hilo_cli.output.folder import check_target, staged
 
 FORMATS = ("csv", "gradescope")
 
@@ -81,8 +80,7 @@ def write_grades(out_dir: Path, assignment: Assignment, results: list[StudentRes
                  show_hidden: bool = False) -> Path:
     """Writes the grades folder (a new one, or one that hilo wrote before; see output/folder.py)."""
     out_dir = check_target(out_dir, earlier=lambda folder: False)
-    tmp = staging(out_dir)
-    try:
+    with staged(out_dir) as tmp:
         (tmp / "scores.csv").write_text(scores_csv(assignment, results), encoding="utf-8")
         (tmp / "feedback").mkdir()
         for r in results:
@@ -91,8 +89,4 @@ def write_grades(out_dir: Path, assignment: Assignment, results: list[StudentRes
                 (tmp / "gradescope" / r.student).mkdir(parents=True)
                 (tmp / "gradescope" / r.student / "results.json").write_text(
                     json.dumps(gradescope(assignment, r), indent=2) + "\n", encoding="utf-8")
-        publish(tmp, out_dir)
         return out_dir
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

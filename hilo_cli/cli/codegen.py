@@ -3,7 +3,6 @@ with the board project around it."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 from typing import List, Optional
 
@@ -33,7 +32,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc or a l
     (Cortex-M4F, MPS2 AN386), arduino/<name>/, a Makefile and a CMakeLists.txt. The options override the spec's
     codegen (a law takes --precision only). The files depend on the spec's content only, not on where it lies."""
     from hilo_cli.embedded.codegen import earlier_output, write
-    from hilo_cli.output.folder import check_target, publish, staging
+    from hilo_cli.output.folder import check_target, staged
 
     sets = list(set_ or [])
     for key, val in (("method", method), ("precision", precision), ("outer", outer), ("inner", inner)):
@@ -42,12 +41,7 @@ def command(spec: Path = typer.Argument(..., help="The spec file (an lmpc or a l
     problem, kind = embedded_problem(spec, sets, "code generation", allow_large)
     name, files, what = kind.project(problem)
     folder = check_target(out, earlier=lambda d: earlier_output(d, files))
-    tmp = staging(folder)
-    try:
+    with staged(folder) as tmp:
         write(files, tmp)
-        publish(tmp, folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     typer.echo(f"wrote {len(files)} files to {out}: {name}.h, {name}.c ({what}); make -C {out} builds the host "
                "library, make firmware the M4F one")

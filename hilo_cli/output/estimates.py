@@ -7,13 +7,12 @@ import csv
 import hashlib
 import io
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from hilo_cli.loop.replay import Log, Replay
-from hilo_cli.output.folder import check_target, publish, staging
+from hilo_cli.output.folder import check_target, staged
 from hilo_cli.output.results import estimation_block, json_number, package_versions
 
 
@@ -101,8 +100,7 @@ def write_estimates(problem, log: Log, rep: Replay, out_dir: Path, measured: lis
     """estimates.csv, summary.json and plots/estimates.png into a hidden sibling folder, then swapped into
     place. A plot that fails is reported in summary.json; the data files stay."""
     out_dir = check_target(out_dir)
-    tmp = staging(out_dir)
-    try:
+    with staged(out_dir) as tmp:
         (tmp / "estimates.csv").write_text(estimates_csv(problem, log, rep, measured), encoding="utf-8")
         summ = estimate_summary(problem, log, rep, measured)
         summ["plots"], summ["plot_error"] = [], None
@@ -114,8 +112,4 @@ def write_estimates(problem, log: Log, rep: Replay, out_dir: Path, measured: lis
             except Exception as e:  # noqa: BLE001 - a plot must not cost the data
                 summ["plot_error"] = f"{type(e).__name__}: {e}"
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
-        publish(tmp, out_dir)
         return summ
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

@@ -13,6 +13,7 @@ import ctypes
 import os
 import shutil
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
 
@@ -67,6 +68,19 @@ def staging(out_dir: Path) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-{os.getpid()}-", dir=out_dir.parent))
     (tmp / MARKER).write_text(f"written by hilo {__version__}; hilo may replace this folder\n", encoding="utf-8")
     return tmp
+
+
+@contextmanager
+def staged(out_dir: Path):
+    """The staging folder of ``out_dir`` (checked by check_target) to write into: put in its place when the
+    block ends, removed when the block raises (what was there before stays)."""
+    tmp = staging(out_dir)
+    try:
+        yield tmp
+        publish(tmp, out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def _exchange(a: Path, b: Path) -> bool:

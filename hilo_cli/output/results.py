@@ -7,7 +7,6 @@ import io
 import json
 import math
 import platform
-import shutil
 from importlib import metadata
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from hilo_cli import __version__
 from hilo_cli.loop.closed_loop import LoopResult
 from hilo_cli.loop.metrics import closed_loop_cost, constraint_violation
 from hilo_cli.loop.problem import Problem
-from hilo_cli.output.folder import check_target, publish, staging
+from hilo_cli.output.folder import check_target, staged
 
 
 def package_versions() -> dict:
@@ -149,8 +148,7 @@ def write_results(problem: Problem, res: LoopResult, out_dir: Path, plots: bool 
     that hilo wrote is ever replaced. ``more(folder, summary)`` may write further files (hilo hil's comparison)
     into the folder before the swap. A plot that fails is reported in summary.json; the data files stay."""
     out_dir = check_target(out_dir)
-    tmp = staging(out_dir)
-    try:
+    with staged(out_dir) as tmp:
         (tmp / "trajectory.csv").write_text(trajectory_csv(problem, res), encoding="utf-8")
         summ = summary(problem, res)
         if plots and res.steps:
@@ -164,8 +162,4 @@ def write_results(problem: Problem, res: LoopResult, out_dir: Path, plots: bool 
         if more is not None:
             more(tmp, summ)
         (tmp / "summary.json").write_text(json.dumps(summ, indent=2) + "\n", encoding="utf-8")
-        publish(tmp, out_dir)
         return summ
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
