@@ -44,7 +44,7 @@ def _check_declarations(spec: ModelSpec, smap: SourceMap, reserved: set) -> dict
                 raise SpecError(f"'{name}' is already declared under {kinds[name]}", smap.locate(path, key=True),
                                 dotted(path), hint="each name is declared once")
             kinds[name] = section
-    for section, allowed in (("x0", "states"), ("z0", "algebraic")):
+    for section, allowed in (("x0", "states"), ("z0", "algebraic"), ("u0", "inputs")):
         for name in getattr(spec, section):
             if kinds.get(name) != allowed:
                 hint = suggest(name, [n for n, k in kinds.items() if k == allowed])
@@ -183,7 +183,11 @@ def build_model(spec: ModelSpec, smap: SourceMap, files: DataFiles,
         x0=np.array([spec.x0.get(n, 0.0) for n in states]), z0=np.array([spec.z0.get(n, 0.0) for n in algebraic]),
         bounds={"x": _bounds(spec, smap, "states"), "u": _bounds(spec, smap, "inputs"),
                 "z": _bounds(spec, smap, "algebraic")},
-        meta=meta, discretization=spec.discretization, time_variant=bool(ca.depends_on(ca.vertcat(f, g, h), t)))
+        meta=meta, discretization=spec.discretization, time_variant=bool(ca.depends_on(ca.vertcat(f, g, h), t)),
+        u0=np.array([spec.u0.get(n, 0.0) for n in inputs]), time_unit=spec.time_unit,
+        scale={k: np.array([(getattr(spec, section)[n].scale or 1.0) if n in getattr(spec, section) else 1.0
+                            for n in names]) for k, section, names in
+               (("x", "states", states), ("u", "inputs", inputs), ("z", "algebraic", algebraic))})
 
 
 def _sort_statements(spec, smap, kinds, states, reserved: set):

@@ -39,6 +39,9 @@ class DynamicModel:
     meta: dict = field(default_factory=dict)  # name -> {'unit', 'label'}
     discretization: object = None
     time_variant: bool = False
+    u0: np.ndarray | None = None  # the input applied before the first sample (rate costs start there); None: 0
+    scale: dict | None = None  # 'x', 'u', 'z' -> typical magnitudes (NMPC's NLP variables are value/scale)
+    time_unit: str = "s"
 
     @property
     def nx(self) -> int:
@@ -60,6 +63,18 @@ class DynamicModel:
     def u_rest(self) -> np.ndarray:
         """The input at rest: zero, clipped into the input bounds (no controller, a PID's other inputs)."""
         return np.clip(np.zeros(self.nu), *self.bounds["u"])
+
+    @property
+    def u_before(self) -> np.ndarray:
+        """The input applied before the first sample: model.u0 (default 0)."""
+        return np.zeros(self.nu) if self.u0 is None else np.asarray(self.u0, float)
+
+    def scales(self, kind: str) -> np.ndarray:
+        """The scale of each state ('x'), input ('u') or algebraic variable ('z'); 1 where none is given."""
+        n = {"x": self.nx, "u": self.nu, "z": self.nz}[kind]
+        if self.scale is None or kind not in self.scale:
+            return np.ones(n)
+        return np.asarray(self.scale[kind], float)
 
     def env(self) -> dict:
         """Every name a cost or constraint expression may use, mapped to its expression."""

@@ -58,7 +58,9 @@ def augment(model: DynamicModel, path, smap: SourceMap, reserved: set) -> tuple[
     meta[speed] = {"unit": "1/s", "label": f"path speed d{name}/dt"}
     aug = dataclasses.replace(
         model, states=model.states + [name], inputs=model.inputs + [speed], x=x, u=u, f=f,
-        x0=np.append(model.x0, path.start), bounds=bounds, meta=meta)
+        x0=np.append(model.x0, path.start), bounds=bounds, meta=meta, u0=np.append(model.u_before, 0.0),
+        scale={"x": np.append(model.scales("x"), 1.0), "u": np.append(model.scales("u"), 1.0),
+               "z": model.scales("z")})
     extra = ca.SX(0)
     if path.speed_weight > 0:
         ref = 0.0 if path.speed_ref is None else path.speed_ref

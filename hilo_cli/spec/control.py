@@ -93,11 +93,63 @@ def _constraint(v: Any) -> Any:
 Constraints = list[Annotated[Constraint, BeforeValidator(_constraint)]]
 
 
+class RateTerm(Strict):
+    """A penalty on the change of inputs between steps: (u_k - u_{k-1})' W (u_k - u_{k-1}), where u_{-1} is
+    the input applied at the previous sample (before the first: model.u0)."""
+
+    var: str | None = Field(None, description="One input name.")
+    vars: list[str] | None = Field(None, min_length=1, description="Several inputs, weighted together (weight "
+                                   "may then be a full matrix).")
+    weight: Matrix = Field(1.0, description="Weight: a number, a list (diagonal) or a full matrix over vars. "
+                                            "Default: 1.")
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        given = [k for k in ("var", "vars") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise PydanticCustomError("cost", "a rate cost term has exactly one of 'var' or 'vars'; got {got}",
+                                      {"got": ", ".join(given) or "none"})
+        return self
+
+
+class RateBound(Strict):
+    """A bound on the change of one input between steps: |u_k - u_{k-1}| <= max."""
+
+    var: str = Field(description="The input name.")
+    max: float = Field(gt=0, description="The largest change per step, in the input's unit.")
+    soft: Annotated[Soft | None, BeforeValidator(_soft)] = Field(
+        None, description="Make the bound soft: true (default weights) or {weight, linear_weight, max}. "
+                          "Default: hard.")
+
+
+RATE_COST_DOC = ("Input-rate penalty: terms {var: F, weight: 0.1} or {vars: [...], weight: matrix} on "
+                 "(u_k - u_{k-1})^2 over the horizon, u_{-1} being the input applied at the previous sample "
+                 "(model.u0 before the first). Default: none.")
+RATE_BOUNDS_DOC = ("Input-rate bounds |u_k - u_{k-1}| <= max, hard or soft: [{var: F, max: 5, soft: true}]. "
+                   "Default: none.")
+
+
+class Scenarios(Strict):
+    """Multi-stage (scenario-tree) robust NMPC: the uncertain parameters and their values."""
+
+    parameters: dict[str, Annotated[list[float], Field(min_length=1)]] = Field(
+        min_length=1, description="Uncertain model parameters and their possible values, e.g. {alpha: [1.0, "
+                                  "1.05, 0.95]}; the first value of each is the nominal one.")
+    combine: Literal["all", "list"] = Field(
+        "all", description="all: every combination of the values (3 x 3 values give 9); list: the i-th "
+                           "values of every parameter together (all lists of one length). Default: all.")
+    robust_horizon: int = Field(1, ge=1, description="Steps over which the tree branches; after them each "
+                                "branch keeps its values and inputs are not shared. Default: 1.")
+    weights: list[Annotated[float, Field(gt=0)]] | None = Field(
+        None, min_length=1, description="A weight per combination (normalized to sum 1; a branch's weight is the "
+                                        "product along it). Default: equal.")
+
+
 class Solver(Strict):
     """The NLP solver and its options."""
 
-    name: Literal["ipopt", "fatrop", "sqpmethod"] = Field(
-        "ipopt", description="ipopt (interior point; the most robust), fatrop (interior point exploiting the "
+    name: Literal["auto", "ipopt", "fatrop", "sqpmethod"] = Field(
+        "ipopt", description="auto (the fastest mode the problem supports, with IPOPT on a failed step), ipopt (interior point; the most robust), fatrop (interior point exploiting the "
                              "optimal-control structure) or sqpmethod (CasADi's SQP with the QP solver qpsol; the "
                              "fastest on small smooth problems, and the one that compiles). Default: ipopt.")
     qpsol: Literal["qrqp", "qpoases"] = Field(
@@ -183,6 +235,10 @@ class NMPC(Strict):
                                      "inputs hold at k = 0..N-1, those without at k = 1..N. Default: none.")
     terminal_constraints: Constraints = Field(default_factory=list, description="Constraints at the end of "
                                               "the horizon on states and outputs. Default: none.")
+    rate_cost: list[RateTerm] = Field(default_factory=list, description=RATE_COST_DOC)
+    rate_bounds: list[RateBound] = Field(default_factory=list, description=RATE_BOUNDS_DOC)
+    scenarios: Scenarios | None = Field(None, description="Multi-stage robust NMPC over a scenario tree of "
+                                        "uncertain parameters. Default: none (nominal).")
     path: PathVariable | None = Field(None, description="Path following: a virtual path variable and its speed. "
                                                         "Default: none.")
     transcription: Literal["multiple_shooting", "single_shooting"] = Field(
@@ -250,6 +306,8 @@ class LMPC(LinearPoint):
     R: Matrix = Field(1.0, description="Input weight (n_u by n_u, a diagonal or a number). Default: 1.")
     P: TerminalWeight = Field("dare", description="Terminal weight: a matrix, or 'dare' for the solution of the "
                                                   "discrete algebraic Riccati equation. Default: dare.")
+    rate_cost: list[RateTerm] = Field(default_factory=list, description=RATE_COST_DOC)
+    rate_bounds: list[RateBound] = Field(default_factory=list, description=RATE_BOUNDS_DOC)
     solver: QPSolver = Field(default_factory=QPSolver, description="QP solver settings.")
 
 

@@ -17,6 +17,8 @@ class Variable(Strict):
     description: str | None = Field(None, description="Free text. Default: none.")
     min: float | None = Field(None, description="Lower bound, used by controllers. Default: unbounded.")
     max: float | None = Field(None, description="Upper bound, used by controllers. Default: unbounded.")
+    scale: float | None = Field(None, gt=0, description="Typical magnitude: NMPC's NLP works in value/scale, "
+                                "results and costs stay in the variable's unit (do-mpc's scaling). Default: 1.")
 
 
 class Parameter(Strict):
@@ -78,7 +80,7 @@ class Model(Strict):
     time: Literal["continuous", "discrete"] = Field(
         "continuous", description="continuous: equations are 'dx/dt = ...' (and '0 = ...' for algebraic "
                                   "variables); discrete: 'x(k+1) = ...'. Default: continuous.")
-    dt: float = Field(gt=0, le=1e6, description="Sampling time in seconds (all times in hilo are seconds): the "
+    dt: float = Field(gt=0, le=1e6, description="Sampling time in the model's time_unit (seconds by default): the "
                                                  "controller's step and the simulation step; at most 1e6. "
                                                  "Required.")
     states: Variables = Field(description="Differential (or discrete) states by name, in order.")
@@ -96,6 +98,11 @@ class Model(Strict):
     linear: Linear | None = Field(None, description="Matrices of a linear model instead of equations.")
     x0: dict[str, float] = Field(default_factory=dict, description="Initial state by name. Default: 0 for "
                                  "every state not named.")
+    u0: dict[str, float] = Field(default_factory=dict, description="The input applied before the first sample "
+                                 "by name: where input-rate costs and bounds start from. Default: 0.")
+    time_unit: Literal["s", "min", "h", "d"] = Field("s", description="The unit of time of the model (dt, t, "
+                                                     "rates): shown on plots and in results; nothing is "
+                                                     "converted. Default: s.")
     z0: dict[str, float] = Field(default_factory=dict, description="Initial guess of the algebraic variables "
                                  "by name. Default: 0.")
     discretization: Discretization = Field(default_factory=Discretization, description="Discretization of a "
