@@ -16,6 +16,10 @@ PROBLEMS = HERE.parent.parent / "problems"
 # file, line:column the message must name, and a piece of the message
 CASES = [
     ("alias_bomb.yaml", "3:44", "alias bomb"),
+    ("rate_cost_on_state.yaml", "14:13", "'v' is a state, not an input"),
+    ("rate_bound_unknown.yaml", "14:13", "unknown input 'b'"),
+    ("scale_zero.yaml", "6:40", "model.inputs.a.scale: input should be greater than 0, got 0"),
+    ("scale_negative.yaml", "5:23", "model.states.x.scale: input should be greater than 0, got -2"),
     ("bad_constraint.yaml", "14:7", "a constraint is a comparison"),
     ("bad_literal.yaml", "14:15", "simulation.integrator: expected 'auto', 'cvodes', 'idas' or 'discretization', got 'rk5'"),
     ("bad_weight_shape.yaml", "13:30", "controller.stage_cost[0].weight: a diagonal weight over 2 variables needs 2"),

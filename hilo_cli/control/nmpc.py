@@ -63,6 +63,7 @@ class NMPC(ControllerKind):
         self.prev = None
         self.last_solution = None
         self.internal = self.model.x0[self.plant_nx:].copy()  # the path variable's current value
+        self.u_prev = self.model.u_before.copy()  # the input applied last, where rate terms start
 
     @classmethod
     def prepare(cls, spec, smap: SourceMap, model: DynamicModel, files: DataFiles, functions: FunctionTable):
@@ -128,8 +129,12 @@ class NMPC(ControllerKind):
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:
         """The stage cost l along the closed loop."""
         X, U = cls.loop_in_own_variables(problem, res)
-        cm, l = problem.controller_model, problem.objective.stage
-        return np.array([float(l(res.t[k], X[k], res.Z[k], U[k], cm.p_values, res.dt[k])) for k in range(res.steps)])
+        cm, l, rates = problem.controller_model, problem.objective.stage, problem.objective.rates
+        costs = np.array([float(l(res.t[k], X[k], res.Z[k], U[k], cm.p_values, res.dt[k])) for k in range(res.steps)])
+        if rates is not None and np.any(rates.S):  # the rate term of each applied input, from model.u0 on
+            dU = np.diff(np.vstack([cm.u_before, U[:res.steps]]), axis=0)
+            costs = costs + np.einsum("ki,ij,kj->k", dU, rates.S, dU)
+        return costs
 
     @classmethod
     def constraint_violation(cls, problem: Problem, res) -> float:
@@ -152,7 +157,7 @@ class NMPC(ControllerKind):
             w, lw, lg = self.prev
             w0 = w[self._w_shift]
             if not self.tr.fix_x0:
-                w0[self.tr.x_idx[0]] = xc
+                w0[self.tr.x_idx[0]] = xc / self.tr.w_scale[self.tr.x_idx[0]]
             return w0, lw[self._w_shift], lg[self._g_shift]
         n, ng = len(self.tr.w.labels), len(self.tr.g.labels)
         return self.tr.initial_guess(xc, z0), np.zeros(n), np.zeros(ng)
@@ -166,15 +171,12 @@ class NMPC(ControllerKind):
             np.take(cs.res[1], self._w_shift, out=lw0)
             np.take(cs.res[2], self._g_shift, out=lg0)
             if not self.tr.fix_x0:
-                w0[self.tr.x_idx[0]] = xc
+                w0[self.tr.x_idx[0]] = xc / self.tr.w_scale[self.tr.x_idx[0]]
         else:
             w0[:] = self.tr.initial_guess(xc, z0)
             lw0[:] = 0.0
             lg0[:] = 0.0
-        nx = len(xc)
-        p[:nx] = xc
-        p[nx:-1] = m.p_values
-        p[-1] = t
+        p[:] = self.tr.parameters(xc, m.p_values, t, self.u_prev)
         w, lw, lg, f, ok, iters = cs.run()
         rti = self.ctrl.solver.real_time_iteration
         status = ("Real_Time_Iteration" if rti else "Solve_Succeeded") if ok else \
@@ -183,7 +185,7 @@ class NMPC(ControllerKind):
 
     def _solve_nlp(self, xc: np.ndarray, t: float, z0: np.ndarray):
         tr, m = self.tr, self.model
-        p = np.concatenate([xc, m.p_values, [t]])
+        p = tr.parameters(xc, m.p_values, t, self.u_prev)
         w0, lw0, lg0 = self._guess(xc, z0)
         solver = self.solver if self.prev is not None else self.cold_solver
         try:
@@ -214,7 +216,7 @@ class NMPC(ControllerKind):
 
     def _solve_fallback(self, xc: np.ndarray, t: float, z0: np.ndarray, why: str):
         tr, m = self.tr, self.model
-        p = np.concatenate([xc, m.p_values, [t]])
+        p = tr.parameters(xc, m.p_values, t, self.u_prev)
         w0, lw0, lg0 = self._guess(xc, z0)
         try:
             sol = self._fallback(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
@@ -230,7 +232,7 @@ class NMPC(ControllerKind):
         m, tr = self.model, self.tr
         z0 = m.z0 if z0 is None else z0
         xc = np.concatenate([x, self.internal]) if len(self.internal) else np.asarray(x, dtype=float)
-        self._x0, self._t0 = xc, t
+        self._x0, self._t0, self._u_prev0 = xc, t, self.u_prev
         start = time.perf_counter()
         run = self._solve_compiled if self._compiled is not None else self._solve_nlp
         w, lw, lg, f, ok, status, iters = run(xc, t, z0)
@@ -239,7 +241,8 @@ class NMPC(ControllerKind):
         elapsed = time.perf_counter() - start
         self.prev = (w, lw, lg)
         self.last_solution = w
-        u_full = w[tr.u_idx[0]]
+        u_full = w[tr.u_idx[0]] * tr.w_scale[tr.u_idx[0]]
+        self.u_prev = u_full.copy()
         extra = {}
         if self.plant_nx < m.nx:
             x1 = self.predicted_states()[1]
@@ -256,12 +259,12 @@ class NMPC(ControllerKind):
     def predicted_states(self) -> np.ndarray:
         """The states x_0..x_N of the last solution, (N + 1) x nx."""
         if self.tr.single:
-            p = np.concatenate([self._x0, self.model.p_values, [self._t0]])
+            p = self.tr.parameters(self._x0, self.model.p_values, self._t0, self._u_prev0)
             return np.array(self.tr.states(self.last_solution, p)).T
-        X = self.last_solution[self.tr.x_idx]
+        X = self.last_solution[self.tr.x_idx] * self.tr.w_scale[self.tr.x_idx]
         return np.vstack([self._x0, X]) if self.tr.fix_x0 else X
 
     def predicted_inputs(self) -> np.ndarray:
         """The inputs over the horizon (held after the control horizon), N x nu."""
-        u = self.last_solution[self.tr.u_idx]
+        u = self.last_solution[self.tr.u_idx] * self.tr.w_scale[self.tr.u_idx]
         return np.vstack([u, np.repeat(u[-1:], self.tr.N - self.tr.Nc, axis=0)])

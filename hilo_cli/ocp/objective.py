@@ -7,7 +7,7 @@ optimizes its sampling intervals; stage costs and path constraints may use it by
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 
@@ -20,6 +20,7 @@ from hilo_cli.load.source_map import SourceMap
 from hilo_cli.model.dynamic_model import DynamicModel
 from hilo_cli.model.matrices import weight_matrix
 from hilo_cli.ocp.constraints import DT, Constraints, build_constraints, stage_args
+from hilo_cli.ocp.rates import Rates, build_rates
 from hilo_cli.ocp.references import table_reference
 
 
@@ -30,6 +31,7 @@ class ControlObjective:
     path: Constraints
     final: Constraints  # terminal constraints, fn(t, x, z, p)
     references: dict  # variable name -> its stage-cost reference expression (first term that names it)
+    rates: Rates | None = field(default=None)  # input-rate cost and bounds
 
 
 def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, files: DataFiles,
@@ -121,4 +123,5 @@ def build_objective(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles
         final=build_constraints(ctrl.terminal_constraints, model, env, smap, ("controller", "terminal_constraints"),
                                 True, functions),
         references=references,
+        rates=build_rates(ctrl, model, smap, files),
     )

@@ -11,6 +11,10 @@ carries a label (stage, kind, index) so that a solution can be shifted by one st
 Single shooting keeps only the inputs (and intervals, slacks) as variables: the states are the step
 function applied from x_0, and their bounds become constraints. Smaller, denser QPs: on small problems the
 fastest choice for the SQP method.
+
+Scaling (a `scale:` on states, algebraic variables or inputs): the NLP's variables are value/scale, and the
+gap and collocation rows of the states are divided by the state's scale; ``w_scale`` turns a solution back
+into physical units (w * w_scale). Without scales the NLP is the unscaled one, expression for expression.
 """
 
 from __future__ import annotations
@@ -40,14 +44,19 @@ class Transcription:
         self.collocation = Collocation(m, disc.degree, disc.scheme, disc.substeps) if self.colloc else None
         self._step = None if self.colloc else step_function(m)
         self._x0p, self._pp, t0p = ca.MX.sym("x0", m.nx), ca.MX.sym("p", m.np_), ca.MX.sym("t0")
-        X = self._X = [ca.MX.sym(f"x_{k}", m.nx) for k in range(N + 1)]
+        self._uprev = ca.MX.sym("u_prev", m.nu)
+        self._rates = objective.rates
+        self._sx, self._su, self._sz = m.scales("x"), m.scales("u"), m.scales("z")
+        self.scaled = bool(np.any(self._sx != 1) or np.any(self._su != 1) or np.any(self._sz != 1))
+        self._symbols: dict = {}  # id of a physical expression -> the NLP's (scaled) symbol behind it
+        X = self._X = [self._var(f"x_{k}", self._sx) for k in range(N + 1)]
         # single shooting: the states are expressions of x_0 and the inputs, not variables
         self.single = ctrl.transcription == "single_shooting"
         self.fix_x0 = fix_x0 or self.single
         if self.fix_x0:
             X[0] = self._x0p
-        self._Z = [ca.MX.sym(f"z_{k}", m.nz) for k in range(N + 1)]
-        self._U = [ca.MX.sym(f"u_{k}", m.nu) for k in range(Nc)]
+        self._Z = [self._var(f"z_{k}", self._sz) for k in range(N + 1)]
+        self._U = [self._var(f"u_{k}", self._su) for k in range(Nc)]
         self.w, self.g = Layout(), Layout()
         self._galg = ca.Function("galg", [m.t, m.x, m.z, m.u, m.p], [m.g])
         self._objective = objective
@@ -62,13 +71,44 @@ class Transcription:
         self.x_idx = np.array(self.x_idx)  # rows x_0..x_N, or x_1..x_N when x_0 is fixed
         self.u_idx = np.array(self.u_idx)
         self.dt_idx = np.array(self.dt_idx, dtype=int)
-        self.lbw, self.ubw = self.w.bounds()
+        self.w_scale = self._scales_of(self.w.labels)
+        lbw, ubw = self.w.bounds()
+        self.lbw, self.ubw = lbw / self.w_scale, ubw / self.w_scale
         self.lbg, self.ubg = self.g.bounds()
-        self.nlp = {"x": ca.vertcat(*self.w.parts), "p": ca.vertcat(self._x0p, self._pp, t0p), "f": J,
+        self.nlp = {"x": ca.vertcat(*self.w.parts), "p": ca.vertcat(self._x0p, self._pp, t0p, self._uprev), "f": J,
                     "g": ca.vertcat(*self.g.parts)}
         # the predicted states x_0..x_N (columns) from the decision variables, for either transcription
         self.states = ca.Function("states", [self.nlp["x"], self.nlp["p"]], [ca.horzcat(*X)])
         self.equality = [bool(lo == hi) for lo, hi in zip(self.lbg, self.ubg)]
+
+    def _var(self, name: str, scale: np.ndarray):
+        """A block of NLP variables in physical units: the symbol itself, or symbol * scale (the symbol is
+        what the NLP sees; ``_symbol`` finds it again)."""
+        sym = ca.MX.sym(name, len(scale))
+        if not self.scaled:
+            return sym
+        phys = sym * ca.DM(scale)
+        self._symbols[id(phys)] = sym
+        return phys
+
+    def _symbol(self, expr):
+        return self._symbols.get(id(expr), expr)
+
+    def _scales_of(self, labels) -> np.ndarray:
+        """The scale of every NLP variable by its label (collocation values take their variable's)."""
+        m = self.model
+        table = {"x": self._sx, "u": self._su, "z": self._sz}
+        if self.collocation is not None:
+            table["v"] = np.tile(np.concatenate([self._sx, self._sz]), self.collocation.nv // max(m.nx + m.nz, 1))
+        return np.array([table[name][j] if name in table else 1.0 for _, name, j in labels], dtype=float)
+
+    def _rows(self, residual, with_z: bool = False):
+        """State rows (gaps, collocation residuals) divided by the state's scale."""
+        if not self.scaled:
+            return residual
+        sc = self._sx if not with_z else np.tile(np.concatenate([self._sx, np.ones(self.model.nz)]),
+                                                   residual.shape[0] // max(self.model.nx + self.model.nz, 1))
+        return residual / ca.DM(sc)
 
     def _stage(self, k: int, J, t):
         """Stage k's variables, constraints and cost (added to J); returns J and the time at stage k + 1."""
@@ -80,16 +120,18 @@ class Transcription:
                 g.add(X[k][bounded], k, "xbound", xlb[bounded], xub[bounded])
         elif k > 0 or not self.fix_x0:
             free_inf = np.full(m.nx, np.inf)
-            self.x_idx.append(w.add(X[k], k, "x", -free_inf if k == 0 else xlb, free_inf if k == 0 else xub))
+            self.x_idx.append(w.add(self._symbol(X[k]), k, "x", -free_inf if k == 0 else xlb,
+                                    free_inf if k == 0 else xub))
         if m.nz:
-            w.add(Z[k], k, "z", *m.bounds["z"])
+            w.add(self._symbol(Z[k]), k, "z", *m.bounds["z"])
         if k < self.Nc:
-            self.u_idx.append(w.add(self._U[k], k, "u", *m.bounds["u"]))
+            self.u_idx.append(w.add(self._symbol(self._U[k]), k, "u", *m.bounds["u"]))
         uk = self._U[min(k, self.Nc - 1)]
         V = None
         if self.colloc:
-            V = ca.MX.sym(f"v_{k}", self.collocation.nv)
-            w.add(V, k, "v", -np.inf, np.inf)
+            vs = self._scales_of([(k, "v", j) for j in range(self.collocation.nv)])
+            V = self._var(f"v_{k}", vs)
+            w.add(self._symbol(V), k, "v", -np.inf, np.inf)
         if self.free_dt is not None:
             dtk = ca.MX.sym(f"dt_{k}")
             self.dt_idx.append(w.add(dtk, k, "dt", self.free_dt.min, self.free_dt.max)[0])
@@ -103,17 +145,23 @@ class Transcription:
         if self.single:
             X[k + 1] = xf
         else:
-            g.add(X[k + 1] - xf, k, "gap", 0.0, 0.0)
+            g.add(self._rows(X[k + 1] - xf), k, "gap", 0.0, 0.0)
         if self.colloc:
-            g.add(res, k, "coll", 0.0, 0.0)
+            g.add(self._rows(res, with_z=True), k, "coll", 0.0, 0.0)
         if k == 0 and not self.fix_x0:
-            g.add(X[0] - self._x0p, 0, "init", 0.0, 0.0)
+            g.add(self._rows(X[0] - self._x0p), 0, "init", 0.0, 0.0)
         if m.nz:
             g.add(self._galg(t, X[k], Z[k], uk, pp), k, "alg", 0.0, 0.0)
         if path.n:
             rows = path.uses_input if k == 0 else np.ones(path.n, dtype=bool)
             J = J + self._constrain(path, rows, path.fn(t, X[k], Z[k], uk, pp, dtk), k, "path0" if k == 0 else "path")
         J = J + self._objective.stage(t, X[k], Z[k], uk, pp, dtk)
+        if self._rates is not None and self._rates.any and k < self.Nc:
+            du = uk - (self._U[k - 1] if k > 0 else self._uprev)
+            J = J + self._rates.cost(du)
+            rb = self._rates.bounds
+            if rb.n:
+                J = J + self._constrain(rb, np.ones(rb.n, dtype=bool), rb.fn(du), k, "rate")
         return J, t + dtk
 
     def _end(self, J, t):
@@ -127,9 +175,9 @@ class Transcription:
             if self._bounded:
                 g.add(XN[self._bounded], N, "xbound", xlb[self._bounded], xub[self._bounded])
         else:
-            self.x_idx.append(w.add(XN, N, "x", *m.bounds["x"]))
+            self.x_idx.append(w.add(self._symbol(XN), N, "x", *m.bounds["x"]))
         if m.nz:
-            w.add(ZN, N, "z", *m.bounds["z"])
+            w.add(self._symbol(ZN), N, "z", *m.bounds["z"])
             g.add(self._galg(t, XN, ZN, Ulast, pp), N, "alg", 0.0, 0.0)
         if path.n and (~path.uses_input).any():
             J = J + self._constrain(path, ~path.uses_input, path.fn(t, XN, ZN, Ulast, pp, 0.0), N, "pathN")
@@ -158,6 +206,10 @@ class Transcription:
             penalty = ca.dot(ca.DM(c.soft_w2[soft]), s ** 2) + ca.dot(ca.DM(c.soft_w1[soft]), s)
         return penalty
 
+    def parameters(self, x0: np.ndarray, p: np.ndarray, t: float, u_prev: np.ndarray) -> np.ndarray:
+        """The NLP's parameter vector."""
+        return np.concatenate([x0, p, [t], u_prev])
+
     def initial_guess(self, x0: np.ndarray, z0: np.ndarray) -> np.ndarray:
         m = self.model
         vals = {"x": x0, "z": z0, "u": m.u_rest}
@@ -170,4 +222,4 @@ class Transcription:
                 out[i] = vals[name][j]
             elif name == "dt":
                 out[i] = np.clip(m.dt, lbw[i], ubw[i])
-        return out
+        return out / self.w_scale

@@ -1,0 +1,14 @@
+hilo: 1
+name: bad
+model:
+  dt: 0.1
+  states: {x: {scale: -2}, v: {}}
+  inputs: {a: {min: -1, max: 1}}
+  equations: |
+    dx/dt = v
+    dv/dt = a
+controller:
+  type: nmpc
+  stage_cost: [{var: x}]
+  rate_cost:
+    - {var: v, weight: 0.1}
