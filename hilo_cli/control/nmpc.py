@@ -81,6 +81,13 @@ class NMPC(ControllerKind):
                 raise SpecError("single shooting needs an explicit discretization (collocation states are "
                                 "variables)", where, "controller.transcription",
                                 hint="set model.discretization.method to rk4")
+        if ctrl.scenarios is not None:
+            for key, bad in (("free_dt", ctrl.free_dt is not None), ("transcription", ctrl.transcription !=
+                                                                     "multiple_shooting")):
+                if bad:
+                    raise SpecError(f"scenarios need multiple shooting with a fixed dt ({key} is set)",
+                                    smap.locate(("controller", key)), f"controller.{key}",
+                                    hint=f"remove controller.{key}, or the scenarios")
         extra = clamp = None
         if ctrl.path is not None:
             model, extra, clamp = augment(model, ctrl.path, smap, functions.reserved())
@@ -106,8 +113,12 @@ class NMPC(ControllerKind):
                                                               disc.method == "collocation") else 0
         soft = int(problem.objective.path.soft.sum()) if problem.objective is not None else 0
         per_stage = m.nx + m.nz + m.nu + nv + (ctrl.free_dt is not None) + soft
-        return [Size("the NLP's variables", ctrl.horizon * per_stage + m.nx + m.nz, MAX_NLP_VARIABLES,
-                     ("controller", "horizon"))]
+        tree = problem.objective.scenarios if problem.objective is not None else None
+        # a tree has n^min(k, R) nodes at stage k
+        nodes = [1] * (ctrl.horizon + 1) if tree is None else [tree.n ** min(k, tree.robust_horizon)
+                                                                for k in range(ctrl.horizon + 1)]
+        return [Size("the NLP's variables", sum(nodes[:-1]) * per_stage + nodes[-1] * (m.nx + m.nz),
+                     MAX_NLP_VARIABLES, ("controller", "horizon"))]
 
     @classmethod
     def check(cls, problem: Problem) -> None:
@@ -249,6 +260,8 @@ class NMPC(ControllerKind):
             self.internal = x1[self.plant_nx:]
             extra.update({n: float(v) for n, v in zip(m.states[self.plant_nx:], xc[self.plant_nx:])})
             extra.update({n: float(v) for n, v in zip(m.inputs[self.plant_nu:], u_full[self.plant_nu:])})
+        if tr.margin is not None:  # the worst scenario's closest approach to a path constraint's bound
+            extra["worst_margin"] = float(tr.margin(w, tr.parameters(xc, m.p_values, t, self._u_prev0)))
         if tr.slack_idx:
             extra["max_slack"] = float(max(np.max(w[i], initial=0.0) for i in tr.slack_idx))
         dt = float(w[tr.dt_idx[0]]) if len(tr.dt_idx) else None

@@ -22,6 +22,7 @@ from hilo_cli.model.matrices import weight_matrix
 from hilo_cli.ocp.constraints import DT, Constraints, build_constraints, stage_args
 from hilo_cli.ocp.rates import Rates, build_rates
 from hilo_cli.ocp.references import table_reference
+from hilo_cli.ocp.scenario_tree import ScenarioTree, build_tree
 
 
 @dataclass
@@ -32,6 +33,7 @@ class ControlObjective:
     final: Constraints  # terminal constraints, fn(t, x, z, p)
     references: dict  # variable name -> its stage-cost reference expression (first term that names it)
     rates: Rates | None = field(default=None)  # input-rate cost and bounds
+    scenarios: ScenarioTree | None = field(default=None)  # multi-stage NMPC's tree of uncertain parameters
 
 
 def _term(term, model: DynamicModel, env: dict, smap: SourceMap, path: tuple, files: DataFiles,
@@ -124,4 +126,6 @@ def build_objective(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles
                                 True, functions),
         references=references,
         rates=build_rates(ctrl, model, smap, files),
+        scenarios=None if getattr(ctrl, "scenarios", None) is None else
+        build_tree(ctrl.scenarios, list(model.parameters), smap, ctrl.horizon),
     )
