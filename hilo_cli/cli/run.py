@@ -58,6 +58,10 @@ def command(spec: Path = typer.Argument(..., help="The spec file."),
     if not res.success:
         typer.echo(f"failed: {res.message or 'a solver step failed'}; results (marked failed) in {out_dir}",
                    err=True)
+        from hilo_cli.output.explanations import failure_lines
+
+        for line in failure_lines(summ):
+            typer.echo(line, err=True)
         raise typer.Exit(EXIT_RUN_FAILED)
     if not quiet:
         _report(problem, res, summ, out_dir)

@@ -96,7 +96,7 @@ def comparison_plot(problem, res, ref, path: Path, label: str = "exact MPC (host
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
     np.atleast_1d(axes)[0].legend(loc="best", fontsize=8)
-    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    np.atleast_1d(axes)[-1].set_xlabel(f"t [{problem.model.time_unit}]")
     fig.suptitle(f"{problem.spec.name}: hardware in the loop")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -39,6 +39,7 @@ class LoopResult:
     model_error: np.ndarray | None = None  # steps x nx: plant's x_{k+1} minus the model's prediction from x_k, u_k
     estimator_times: np.ndarray | None = None  # per step: the estimator's update and prediction, seconds
     estimator_failures: int = 0  # steps whose estimator failed (an unsolved window; its estimate was used)
+    diagnosis: dict | None = None  # a failed first solve: its likely cause (loop/infeasibility.py)
 
     @property
     def steps(self) -> int:
@@ -182,7 +183,7 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
     ref_names, ref_fn = _reference_fn(problem)
     x = m.x0.copy()
     u_idle = m.u_rest
-    status, message = "completed", ""
+    status, message, diagnosis = "completed", "", None
     try:
         z = plant.consistent_z(x, u_idle, 0.0) if m.nz else np.zeros(0)
     except RuntimeError as e:  # CasADi's rootfinder: no algebraic state consistent with x0
@@ -202,6 +203,8 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
             if controller is not None:
                 u, info = controller.solve(x_seen, t, z)
                 trace.infos.append(info)
+                if k == 0 and not info.success:
+                    diagnosis = _diagnose(problem, controller, x_seen)
                 if not info.success and sim.on_solver_failure == "stop":
                     status = "solver_failure"
                     message = f"the solver failed at step {k} (t = {t:g}): {info.status}"
@@ -253,4 +256,15 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
         message = f"the estimator failed at {failures} of {n} steps (a moving horizon window not solved)"
     return trace.result(m, y_last, ref_names, steps_requested=sim.steps, status=status, message=message,
                         setup_time=setup, stop_signal=stopped_by, model_error=meter.result(n, m.nx),
-                        estimator_times=times, estimator_failures=failures)
+                        estimator_times=times, estimator_failures=failures, diagnosis=diagnosis)
+
+
+def _diagnose(problem: Problem, controller, x: np.ndarray) -> dict | None:
+    """Why the first solve failed, where the controller has an NLP to ask (NMPC)."""
+    from hilo_cli.loop.infeasibility import diagnose_first_step
+
+    try:
+        return diagnose_first_step(problem, controller, x)
+    except Exception as e:  # noqa: BLE001 - an explanation must never cost the run its results
+        return {"feasible": None, "causes": [], "words": f"the feasibility check failed ({type(e).__name__}: "
+                f"{str(e).strip()[:120]})"}

@@ -63,7 +63,46 @@ def load_problem(path: str | Path, overrides: list[str] | None = None, allow_lar
         digest.update(b"\0--set " + item.encode())
     problem = build_problem(spec, smap, path, digest.hexdigest())
     check_sizes(problem, allow_large)
+    check_start(problem)
     return problem
+
+
+def check_start(problem: Problem) -> None:
+    """model.u0 within the inputs' bounds (always: it is an input the actuators applied), model.x0 within the
+    states' bounds (unless simulation.x0_outside_bounds: allow). Every such value is reported, each at its
+    place in model.x0 or model.u0 (at the bound when the value is the default 0)."""
+    from hilo_cli.errors import SpecError, SpecErrors
+
+    m, spec, smap = problem.model, problem.spec, problem.smap
+    checks = [("u0", "inputs", m.inputs, m.u_before, m.bounds["u"], spec.model.u0)]
+    if spec.simulation.x0_outside_bounds == "error":
+        checks.insert(0, ("x0", "states", m.states, m.x0, m.bounds["x"], spec.model.x0))
+    errors = []
+    for key, section, names, values, (lb, ub), given in checks:
+        for i, name in enumerate(names):
+            v = float(values[i])
+            side, bound = ("min", lb[i]) if v < lb[i] else ("max", ub[i]) if v > ub[i] else (None, None)
+            if side is None:
+                continue
+            bound_path = ("model", section, name, side)
+            where = ("model", key, name) if name in given else bound_path
+            shown = f"{v:g}" if name in given else f"{v:g} (the default: model.{key} does not name it)"
+            message = f"{key} of {name} is {shown}, {'below' if side == 'min' else 'above'} its {side} {bound:g} " \
+                      f"(model.{section}.{name}.{side})"
+            span = f"within [{lb[i]:g}, {ub[i]:g}]" if np.isfinite(lb[i]) and np.isfinite(ub[i]) else \
+                f"at most {ub[i]:g}" if side == "max" else f"at least {lb[i]:g}"
+            if key == "u0":
+                hint = f"the input applied before the first sample is {span}: change model.u0.{name} or the bound"
+            else:
+                hint = f"give model.x0.{name} a value {span}, or correct the bound; to start outside on purpose " \
+                       "(the controller must bring the state back inside in one step) set " \
+                       "simulation.x0_outside_bounds: allow, or move the bound into controller.constraints as a " \
+                       "soft constraint"
+            errors.append(SpecError(message, smap.locate(where), f"model.{key}.{name}", hint=hint))
+    if len(errors) == 1:
+        raise errors[0]
+    if errors:
+        raise SpecErrors(errors)
 
 
 def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str, functions: FunctionTable | None = None,

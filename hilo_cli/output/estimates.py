@@ -60,6 +60,7 @@ def estimate_summary(problem, log: Log, rep: Replay, measured: list[str]) -> dic
         "message": rep.message,
         "rows": len(log.t),
         "rows_estimated": rep.rows,
+        "time_unit": problem.model.time_unit,
         "measurements": measured,
         "truth": log.X is not None,
         "ignored_columns": log.ignored,
@@ -77,6 +78,8 @@ def estimate_plot(problem, log: Log, rep: Replay, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from hilo_cli.output.plots import time_label
+
     n, t = len(rep.names), log.t[:rep.rows]
     fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n + 0.8), sharex=True, squeeze=False)
     for i, name in enumerate(rep.names):
@@ -89,7 +92,7 @@ def estimate_plot(problem, log: Log, rep: Replay, path: Path) -> None:
         ax.set_ylabel(f"{name} [{unit}]" if unit else name)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 0].set_xlabel(time_label(problem.model))
     fig.suptitle(f"{problem.spec.name}: {problem.spec.estimator.type} on {log.file.shown}")
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -51,8 +51,12 @@ def constraint_lines(problem: Problem) -> dict[str, list[tuple[float, bool]]]:
     return out
 
 
-def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: str, path: Path, step: bool,
-            lines: dict):
+def time_label(model) -> str:
+    """The time axis: model time in the model's time_unit (nothing is converted)."""
+    return f"t [{model.time_unit}]"
+
+
+def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: str, step: bool, lines: dict):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -89,19 +93,17 @@ def _figure(names, series, t, problem: Problem, res: LoopResult, bounds, title: 
         uniq = dict(zip(labels, handles))
         if len(uniq) > 1:
             ax.legend(uniq.values(), uniq.keys(), loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 0].set_xlabel(time_label(problem.model))
     fig.suptitle(f"{problem.spec.name}: {title}")
     fig.align_ylabels(axes[:, 0])
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig
 
 
-def write_plots(problem: Problem, res: LoopResult, folder: Path) -> list[str]:
-    folder.mkdir(parents=True, exist_ok=True)
+def figures(problem: Problem, res: LoopResult):
+    """(name, matplotlib figure) of each plot, one at a time; the caller closes each."""
     m = problem.model
     lines = constraint_lines(problem)
-    written = []
     groups = [("states", m.states, res.X, res.t, m.bounds["x"], False)]
     if m.nz:
         groups.append(("algebraic", m.algebraic, res.Z, res.t, m.bounds["z"], False))
@@ -112,7 +114,18 @@ def write_plots(problem: Problem, res: LoopResult, folder: Path) -> list[str]:
     if m.outputs:
         groups.append(("outputs", m.outputs, res.Y, res.t, None, False))
     for title, names, series, t, bounds, step in groups:
-        path = folder / f"{title}.png"
-        _figure(names, series, t, problem, res, bounds, title, path, step, lines)
-        written.append(f"plots/{path.name}")
+        yield title, _figure(names, series, t, problem, res, bounds, title, step, lines)
+
+
+def write_plots(problem: Problem, res: LoopResult, folder: Path) -> list[str]:
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for title, fig in figures(problem, res):
+        try:
+            fig.savefig(folder / f"{title}.png", dpi=100)
+        finally:
+            plt.close(fig)
+        written.append(f"plots/{title}.png")
     return written

@@ -16,6 +16,7 @@ from hilo_cli import __version__
 from hilo_cli.loop.closed_loop import LoopResult
 from hilo_cli.loop.metrics import closed_loop_cost, constraint_violation
 from hilo_cli.loop.problem import Problem
+from hilo_cli.output.explanations import explanations
 from hilo_cli.output.folder import check_target, staged
 
 
@@ -108,6 +109,14 @@ def estimation_block(kind: str, states: list[str], E, S, nees=None, nis=None, ny
 
 
 def summary(problem: Problem, res: LoopResult) -> dict:
+    out = _summary(problem, res)
+    steps = out.pop("steps")
+    out.update(explanations(problem, res))  # the time unit, the statuses in words (output/explanations.py)
+    out["steps"] = steps  # the long list last
+    return out
+
+
+def _summary(problem: Problem, res: LoopResult) -> dict:
     times = np.array([i.solve_time for i in res.infos]) if res.infos else np.zeros(0)
     m = problem.model
     return {

@@ -105,7 +105,7 @@ def _language_section() -> list[str]:
         "- Operators: `+ - * /`, powers `^` or `**` (right-associative; `-x^2` is `-(x^2)`), unary minus,",
         "  parentheses; comparisons `<= >= < > ==` in constraints, chained as in `-1 <= a*v <= 1`.",
         "- Numbers: `2`, `2.`, `.5`, `1e-3`, `2.5E+4`.",
-        f"- Constants: {consts}; time: `t` (seconds; `k*dt` in discrete models).",
+        f"- Constants: {consts}; time: `t` (in `model.time_unit`, seconds by default; `k*dt` in discrete models).",
         f"- Functions: {funcs}. `if_else(cond, a, b)` takes a comparison as its condition.",
         "- Statements, one per line or separated by `;`, `#` starts a comment, a line break inside",
         "  parentheses continues the statement: `dx/dt = ...` (continuous), `x(k+1) = ...` (discrete),",

@@ -208,8 +208,8 @@ class PathVariable(Strict):
 class FreeDt(Strict):
     """Sampling intervals as decision variables (minimum-time and optimal-sampling problems)."""
 
-    min: float = Field(gt=0, description="Smallest interval in seconds.")
-    max: float = Field(gt=0, description="Largest interval in seconds.")
+    min: float = Field(gt=0, description="Smallest interval, in the model's time_unit.")
+    max: float = Field(gt=0, description="Largest interval, in the model's time_unit.")
 
     @field_validator("max")
     @classmethod
@@ -336,10 +336,10 @@ class PID(Strict):
         {"anyOf": [{"type": "number"}, {"type": "string"}]})] = Field(
         description="Set point: a number or an expression of time t.")
     kp: float = Field(description="Proportional gain.")
-    ki: float = Field(0.0, description="Integral gain (per second). Default: 0.")
-    kd: float = Field(0.0, description="Derivative gain (seconds). Default: 0.")
+    ki: float = Field(0.0, description="Integral gain (per unit of model time). Default: 0.")
+    kd: float = Field(0.0, description="Derivative gain (model time). Default: 0.")
     derivative_filter: float = Field(0.0, ge=0, description="Time constant of a first-order filter on the "
-                                                            "derivative, in seconds. Default: 0 (none).")
+                                                            "derivative, in model time. Default: 0 (none).")
     bias: float = Field(0.0, description="Input added to the PID action (feed-forward). Default: 0.")
     u_min: float | None = Field(None, description="Lower output limit. Default: the input's min.")
     u_max: float | None = Field(None, description="Upper output limit. Default: the input's max.")
@@ -347,7 +347,7 @@ class PID(Strict):
         "clamping", description="clamping: the integral stops while the output saturates in the direction of "
                                 "the error; back_calculation: the integral is driven back by the saturation "
                                 "excess over tracking_time. Default: clamping.")
-    tracking_time: float | None = Field(None, gt=0, description="Back-calculation time constant in seconds. "
+    tracking_time: float | None = Field(None, gt=0, description="Back-calculation time constant in model time. "
                                         "Default: sqrt(Ti*Td), or Ti without derivative action.")
 
 

@@ -41,13 +41,16 @@ class Excitation(Strict):
     """The inputs applied while data is generated: seeded, within each input's range."""
 
     signal: Literal["steps", "prbs", "chirp", "uniform"] = Field(
-        "steps", description="steps: a new uniform random level every 'hold' seconds; prbs: the low or the "
-                             "high end of the range, switched at random every 'hold' seconds; chirp: a sine "
-                             "sweeping from f0 to f1 Hz over the run; uniform: a new random value every sample. "
+        "steps", description="steps: a new uniform random level every 'hold' (model time); prbs: the low or the "
+                             "high end of the range, switched at random every 'hold'; chirp: a sine "
+                             "sweeping from f0 to f1 (cycles per unit of model time, Hz in seconds) over the run; "
+                             "uniform: a new random value every sample. "
                              "Default: steps.")
-    hold: float = Field(1.0, gt=0, le=1e6, description="Seconds a level is held (steps, prbs). Default: 1.")
-    f0: float = Field(0.01, gt=0, le=1e6, description="Start frequency of a chirp in Hz. Default: 0.01.")
-    f1: float = Field(1.0, gt=0, le=1e6, description="End frequency of a chirp in Hz. Default: 1.")
+    hold: float = Field(1.0, gt=0, le=1e6, description="How long a level is held, in model time (steps, prbs). "
+                                                        "Default: 1.")
+    f0: float = Field(0.01, gt=0, le=1e6, description="Start frequency of a chirp, per unit of model time. "
+                                                       "Default: 0.01.")
+    f1: float = Field(1.0, gt=0, le=1e6, description="End frequency of a chirp, per unit of model time. Default: 1.")
     inputs: dict[Name, list[float]] = Field(default_factory=dict, description="[low, high] per input. Default: "
                                             "the input's min and max from the model (which must then be set).")
 

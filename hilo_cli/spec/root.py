@@ -72,6 +72,12 @@ class Simulation(Strict):
         "stop", description="stop: end the run at the first failed solve (results are kept and marked failed); "
                             "continue: apply the solver's last iterate, its inputs clipped to their bounds, and go "
                             "on. Default: stop.")
+    x0_outside_bounds: Literal["error", "allow"] = Field(
+        "error", description="error: a model.x0 outside a state's min or max is refused before the run; allow: "
+                             "start there (MPC imposes state bounds on the predicted states x_1..x_N only, so "
+                             "the first step is feasible only if the inputs can bring the state back inside in "
+                             "one step; hilo run names the bound if not). model.u0 outside an input's bounds is "
+                             "always an error. Default: error.")
 
 
 class Spec(Strict):
