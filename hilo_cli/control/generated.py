@@ -8,8 +8,8 @@ import time
 import numpy as np
 
 from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo
-from hilo_cli.control.condensing import condense_controller, condense_linear_mpc
-from hilo_cli.control.linear_design import quadratic_stage_costs, set_point
+from hilo_cli.control.condensing import condense_controller, condense_linear_mpc, refuse_soft_rates
+from hilo_cli.control.linear_design import quadratic_stage_costs, rate_stage_costs, set_point
 from hilo_cli.control.lmpc import LinearMPC, linear_mpc_data
 from hilo_cli.embedded.binding import STATUS, load_generated
 from hilo_cli.embedded.c_project import render_project
@@ -21,14 +21,20 @@ class GeneratedMPC(ControllerKind):
     HIL_REFERENCE = ("vs_exact_mpc", "exact_closed_loop_cost", "exact MPC (host)")
 
     def __init__(self, problem: Problem):
+        refuse_soft_rates(problem)
         self.data = linear_mpc_data(problem)
         self.xr, self.ur = self.data.xr, self.data.ur
         self.qp = condense_linear_mpc(self.data)
         self.settings = Settings.from_spec(problem.spec.codegen)
         self.solver = load_generated(self.qp, solver_name(problem.spec), self.settings,
                                      source_text(problem.spec.name, problem.sha256))
-        self.solver.init()
         self.nu = problem.model.nu
+        self.reset()
+
+    def reset(self) -> None:
+        """The solver's warm start cleared and its previous input (rate terms) back at model.u0."""
+        self.solver.init()
+        self.p = self.qp.p0.copy()  # what the C solver holds as u_prev, for the cost
 
     @classmethod
     def from_problem(cls, problem: Problem) -> "GeneratedMPC":
@@ -37,12 +43,13 @@ class GeneratedMPC(ControllerKind):
     @classmethod
     def check(cls, problem: Problem) -> None:
         """The generation-time data of the solver, without rendering or compiling anything."""
+        refuse_soft_rates(problem)
         qp = condense_linear_mpc(linear_mpc_data(problem))
         context(qp, solver_name(problem.spec), "", Settings.from_spec(problem.spec.codegen))
 
     @classmethod
     def stage_costs(cls, problem: Problem, res) -> np.ndarray:
-        return quadratic_stage_costs(problem, res)
+        return quadratic_stage_costs(problem, res) + rate_stage_costs(problem, res)
 
     @classmethod
     def sizes(cls, problem: Problem) -> list[Size]:
@@ -69,6 +76,7 @@ class GeneratedMPC(ControllerKind):
     def host_input(self, dx: np.ndarray) -> np.ndarray:
         """The input the host build of the generated solver gives at the deviation dx."""
         U, _, _ = self.solver.solve(dx)
+        self.p = U[:self.nu].copy()
         return U[:self.nu] + self.ur
 
     def solve(self, x: np.ndarray, t: float = 0.0, z0=None) -> tuple[np.ndarray, SolveInfo]:
@@ -77,8 +85,9 @@ class GeneratedMPC(ControllerKind):
         U, status, iters = self.solver.solve(dx)
         elapsed = time.perf_counter() - start
         u = U[:self.nu] + self.ur
-        return u, SolveInfo(status == 0, STATUS.get(status, f"status {status}"), iters, elapsed,
-                            self.qp.cost(U, dx))
+        cost = self.qp.cost(U, dx, self.p)
+        self.p = U[:self.nu].copy()  # the C solver keeps its own (u_prev): the same values
+        return u, SolveInfo(status == 0, STATUS.get(status, f"status {status}"), iters, elapsed, cost)
 
 
 MAX_CODEGEN_INPUTS = 1_000  # N n_u: H and the factor are dense (N n_u)^2
@@ -90,7 +99,7 @@ def codegen_sizes(problem: Problem) -> list[Size]:
     hil, and the lmpc solver 'generated')."""
     c, m = problem.spec.controller, problem.model
     lb, ub = m.bounds["x"]
-    rows = int(sum(1 for lo, hi in zip(lb, ub) if lo > -float("inf") or hi < float("inf")))
+    rows = int(sum(1 for lo, hi in zip(lb, ub) if lo > -float("inf") or hi < float("inf"))) + len(c.rate_bounds)
     nv = c.horizon * m.nu
     return [Size("the generated solver's inputs (horizon x inputs)", nv, MAX_CODEGEN_INPUTS,
                  ("controller", "horizon")),

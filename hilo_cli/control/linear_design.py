@@ -12,6 +12,7 @@ from hilo_cli.load.source_map import SourceMap
 from hilo_cli.model.dynamic_model import DynamicModel
 from hilo_cli.model.linearization import linearize, zero_order_hold
 from hilo_cli.model.matrices import weight_matrix
+from hilo_cli.ocp.rates import build_rates
 
 
 def set_point(ctrl, model: DynamicModel, smap: SourceMap) -> tuple[np.ndarray, np.ndarray]:
@@ -98,3 +99,13 @@ def quadratic_stage_costs(problem, res) -> np.ndarray:
     Q, R = weights(c, m, problem.smap, problem.files)
     dx, du = res.X[:-1] - xr, res.U - ur
     return np.einsum("ki,ij,kj->k", dx, Q, dx) + np.einsum("ki,ij,kj->k", du, R, du)
+
+
+def rate_stage_costs(problem, res) -> np.ndarray:
+    """(u_k - u_{k-1})'S(u_k - u_{k-1}) per step of a closed loop, u_{-1} = model.u0 (zeros without rate_cost)."""
+    c, m = problem.spec.controller, problem.model
+    if not getattr(c, "rate_cost", None):
+        return np.zeros(res.steps)
+    S = build_rates(c, m, problem.smap, problem.files).S
+    dU = np.diff(np.vstack([m.u_before, res.U[:res.steps]]), axis=0)
+    return np.einsum("ki,ij,kj->k", dU, S, dU)

@@ -89,7 +89,18 @@ def _common(qp, name: str, source: str, precision: str) -> dict:
     return {"name": name, "version": __version__, "source": source, "prefix": name.upper(), "header": f"{name}.h",
             "guard": f"{name.upper()}_H", "real": "double" if precision == "double" else "float",
             "nx": nx, "nu": nv // N, "N": N, "nv": nv, "m": m, "rows_per_stage": (m // N) if m % N == 0 else 0,
-            "affine": qp.affine, "libm": False}
+            "affine": qp.affine, "libm": False, **_rate_context(qp, nx, nv // N, precision)}
+
+
+def _rate_context(qp, nx: int, nu: int, precision: str) -> dict:
+    """With rate terms the solver's parameters are the state and the input it returned last (u_prev, kept in
+    the solver, U_PREV0 = model.u0 - u_ref after _init): par is the array the matrices F, L, K multiply, npar
+    its length."""
+    rate = bool(getattr(qp, "rate", False))
+    ctx = {"rate": rate, "par": "th" if rate else "x", "npar": "NP" if rate else "NX", "np": nx + (nu if rate else 0)}
+    if rate:
+        ctx["u_prev0"] = _fmt(qp.p0, precision)
+    return ctx
 
 
 def _bounded(v, precision):
@@ -100,6 +111,7 @@ def _bounded(v, precision):
 
 def _fgm_context(qp, s: Settings, ctx: dict, tol: float) -> dict:
     precision, m, nv = s.precision, ctx["m"], ctx["nv"]
+    F, L = _parametric(qp)
     eig_h = np.linalg.eigvalsh(qp.H)
     EtE = qp.E.T @ qp.E if m else np.zeros((nv, nv))
     mu = s.mu if s.mu is not None else (eig_h[-1] / max(np.linalg.eigvalsh(EtE)[-1], 1e-300) if m else 0.0)
@@ -109,25 +121,32 @@ def _fgm_context(qp, s: Settings, ctx: dict, tol: float) -> dict:
         "outer": s.outer, "inner": s.inner, "iteration_text": "inner fast-gradient iterations, always outer x inner",
         "method_text": f"augmented Lagrangian ({s.outer} outer iterations, penalty {mu:.6g}) with Nesterov's fast "
                        f"gradient method ({s.inner} inner iterations, step 1/{lip:.6g}).",
-        "H": _fmt(qp.H, precision), "F": _fmt(qp.F, precision), "F0": _fmt(qp.f0, precision),
+        "H": _fmt(qp.H, precision), "F": _fmt(F, precision), "F0": _fmt(qp.f0, precision),
         "u_lb": _fmt(_bounded(qp.u_lb, precision), precision),
         "u_ub": _fmt(_bounded(qp.u_ub, precision), precision), "E": _fmt(qp.E, precision),
-        "L": _fmt(qp.L, precision), "lb0": _fmt(_bounded(qp.lb0, precision), precision),
+        "L": _fmt(L, precision), "lb0": _fmt(_bounded(qp.lb0, precision), precision),
         "ub0": _fmt(_bounded(qp.ub0, precision), precision), "step": _scalar(1.0 / lip, precision),
         "beta": _scalar(beta, precision), "mu": _scalar(mu, precision), "lipschitz": f"{lip:.17g}",
         "tol": _scalar(tol, precision)}
+
+
+def _parametric(qp) -> tuple[np.ndarray, np.ndarray]:
+    """(F, L) over the solver's parameters: the state, then the previous input where there are rate terms."""
+    return qp.parametric() if hasattr(qp, "parametric") else (qp.F, qp.L)
 
 
 def das_data(qp) -> dict[str, np.ndarray]:
     """The dual data of the condensed QP for templates/hilo_mpc_das.c.j2. With C = [I; E] (the input box, then
     the state rows): the Gram matrix G = C H^-1 C' from which the method reads everything, and the bounds of
     the slacks s = C U + C H^-1 (F x + f0): LO0 + K0 + K x <= s <= HI0 + K0 + K x, K = (H^-1 F; L + E H^-1 F),
-    K0 = C H^-1 f0 (zero unless the model has an affine term)."""
+    K0 = C H^-1 f0 (zero unless the model has an affine term). With rate terms x is (x, u_prev) and F, L carry
+    the columns of u_prev (CondensedQP.parametric)."""
     nv = qp.H.shape[0]
+    F, L = _parametric(qp)
     C = np.vstack([np.eye(nv), qp.E])
-    G_F = np.linalg.solve(qp.H, qp.F)
+    G_F = np.linalg.solve(qp.H, F)
     gram = C @ np.linalg.solve(qp.H, C.T)
-    K = np.vstack([G_F, qp.L + qp.E @ G_F])
+    K = np.vstack([G_F, L + qp.E @ G_F])
     return {"G": 0.5 * (gram + gram.T), "K": K, "K0": C @ np.linalg.solve(qp.H, qp.f0),
             "LO0": np.concatenate([qp.u_lb, qp.lb0]), "HI0": np.concatenate([qp.u_ub, qp.ub0])}
 

@@ -1,0 +1,14 @@
+hilo: 1
+name: bad_rate
+model:
+  time: discrete
+  dt: 0.1
+  states: {x1: {}, x2: {}}
+  inputs: {u1: {min: -1, max: 1}, u2: {}}
+  linear:
+    A: [[1.0, 0.1], [0.0, 1.0]]
+    B: [[0.0, 0.0], [0.1, 0.05]]
+controller:
+  type: lmpc
+  rate_bounds:
+    - {var: uu1, max: 0.2}
