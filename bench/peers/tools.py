@@ -1,7 +1,11 @@
 """Each tool's controller for the benchmark problems: step(x) -> u, with the iterations of the last solve.
 
 Path following keeps its own path variable inside each controller (as hilo and HILO-MPC do); for do-mpc
-and rockit the model is augmented by hand with theta' = u_pf, exactly as hilo does it.
+and rockit the model is augmented by hand with theta' = u_pf, exactly as hilo does it, and theta at stage 0
+is the previous prediction's theta at stage 1. HILO-MPC's own formulation differs in one point: it fixes
+only the plant's states at stage 0, so theta_0 is a decision variable (theta >= 0 at every stage). Warm
+starts: do-mpc and HILO-MPC start from the previous solution unshifted, rockit (here) and hilo shift it by
+one stage (hilo keeps the path variable unshifted; see hilo_cli/ocp/path_following.py).
 """
 
 from __future__ import annotations

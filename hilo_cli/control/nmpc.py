@@ -17,7 +17,7 @@ from hilo_cli.load.data_files import DataFiles
 from hilo_cli.load.source_map import SourceMap
 from hilo_cli.model.dynamic_model import DynamicModel
 from hilo_cli.ocp.objective import ControlObjective, build_objective
-from hilo_cli.ocp.path_following import augment
+from hilo_cli.ocp.path_following import augment, hold_path_variable
 from hilo_cli.ocp.transcription import Transcription
 
 MAX_NLP_VARIABLES = 20_000  # without --allow-large (loop/limits.py): setting up 18k took 3.5 s, 90k 18 s
@@ -41,6 +41,9 @@ class NMPC(ControllerKind):
         self.tr = tr = Transcription(model, objective, ctrl, fix_x0=ctrl.solver.name == "sqpmethod")
         self.warm_start = ctrl.warm_start
         self._w_shift, self._g_shift = tr.w.shift_map(), tr.g.shift_map()
+        if self.plant_nx < model.nx and not ctrl.solver.real_time_iteration:
+            # path following: the path variable's guess is not shifted (ocp/path_following.py says why)
+            self._w_shift = hold_path_variable(tr.w.labels, self._w_shift, self.plant_nx)
         name, cold = solver_options(ctrl, tr, warm=False)
         _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start)
         self.solver_name = name

@@ -5,6 +5,13 @@ speed_min <= u_pf <= speed_max. References written in theta then follow the path
 controller chooses; past path.end they see min(theta, end), so the path's last point holds (a hard bound on
 theta would make speed_min infeasible there). An optional speed_weight*(u_pf - speed_ref)^2 joins the
 stage cost.
+
+The warm start (``hold_path_variable``) keeps the path variable's predicted values where they were instead
+of shifting them by one stage with the rest of the solution. Near a path's end the NLP has several local
+minima (brake early behind a slowing reference, or late towards a reference that has already stopped at the
+end point); the shifted previous plan keeps the closed loop in the late one. On the bike benchmark (N 20,
+end 2 pi) the shifted start strayed 0.148 m from the path, the held one 0.011 m (do-mpc and HILO-MPC, which
+start from the unshifted previous solution: 0.010-0.021 m).
 """
 
 from __future__ import annotations
@@ -55,7 +62,7 @@ def augment(model: DynamicModel, path, smap: SourceMap, reserved: set) -> tuple[
     }
     meta = dict(model.meta)
     meta[name] = {"unit": None, "label": f"path variable {name}"}
-    meta[speed] = {"unit": "1/s", "label": f"path speed d{name}/dt"}
+    meta[speed] = {"unit": f"1/{model.time_unit}", "label": f"path speed d{name}/dt"}
     aug = dataclasses.replace(
         model, states=model.states + [name], inputs=model.inputs + [speed], x=x, u=u, f=f,
         x0=np.append(model.x0, path.start), bounds=bounds, meta=meta, u0=np.append(model.u_before, 0.0),
@@ -70,3 +77,14 @@ def augment(model: DynamicModel, path, smap: SourceMap, reserved: set) -> tuple[
                         "controller.path.speed_ref")
     clamp = None if path.end is None else (theta, ca.fmin(theta, path.end))
     return aug, extra, clamp
+
+
+def hold_path_variable(labels: list[tuple], shift: np.ndarray, plant_nx: int) -> np.ndarray:
+    """The warm-start map of the NLP's variables (``shift``: for each entry the index it is taken from) with
+    the path variable's state entries (name "x", index past the plant's states) taken from themselves, so
+    that its guess at stage k is the previous plan's value at stage k rather than at k + 1."""
+    held = np.array(shift, dtype=int, copy=True)
+    for i, (_, name, j) in enumerate(labels):
+        if name == "x" and j >= plant_nx:
+            held[i] = i
+    return held
