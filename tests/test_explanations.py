@@ -23,8 +23,6 @@ CASES = [
     # no x0 given: the default 0, reported at the bound it breaks
     ("x0_default_below_min.yaml", "6:28", "model.x0.T_R: x0 of T_R is 0 (the default: model.x0 does not name it), "
                                           "below its min 20 (model.states.T_R.min)", "within [20, 140]"),
-    ("u0_outside.yaml", "12:11", "model.u0.Q: u0 of Q is -12, below its min -10 (model.inputs.Q.min)",
-     "change model.u0.Q or the bound"),
 ]
 
 
@@ -40,19 +38,32 @@ def test_start_outside_a_bound_is_a_located_error(name, where, message, hint, tm
     assert not (tmp_path / "out").exists()
 
 
-def test_u0_outside_is_an_error_even_when_x0_may_be_outside():
-    r = CliRunner().invoke(app, ["validate", str(HERE / "u0_outside.yaml"), "--set",
-                                 "simulation.x0_outside_bounds=allow"])
-    assert r.exit_code == 2 and "u0 of Q is -12" in r.output
+def test_u0_outside_the_input_bounds_is_a_past_input_the_rate_term_starts_from():
+    """u0 is what the plant ran with before the controller: it may lie outside the controller's bounds, and
+    the first rate term is counted from it."""
+    from hilo_cli.control.nmpc import NMPC
+    from hilo_cli.loop.problem import load_problem
+
+    first = []
+    for u0 in ("-12", "-10"):
+        p = load_problem(HERE / "u0_outside.yaml", [f"model.u0.Q={u0}"])
+        u, info = NMPC.from_problem(p).solve(p.model.x0)
+        assert info.success and -10 - 1e-8 <= u[0] <= 10 + 1e-8
+        first.append(u[0])
+    assert abs(first[0] - first[1]) > 1e-3
 
 
-def test_several_starts_outside_are_all_reported():
-    path = HERE / "u0_outside.yaml"
-    r = CliRunner().invoke(app, ["validate", str(path), "--set", "model.x0.T_R=10"])
+def test_several_starts_outside_are_all_reported(tmp_path):
+    text = (HERE / "x0_above_max.yaml").read_text().replace(
+        "    T_R: {unit: degC, min: 20, max: 140}", "    T_R: {unit: degC, min: 20, max: 140}\n    T_K: {max: 5}").replace(
+        "dT_R/dt = -0.1*(T_R - 20) + Q", "dT_R/dt = -0.1*(T_R - 20) + Q\n    dT_K/dt = -T_K").replace(
+        "x0: {T_R: 150}", "x0: {T_R: 150, T_K: 9}")
+    path = tmp_path / "two.yaml"
+    path.write_text(text)
+    r = CliRunner().invoke(app, ["validate", str(path)])
     lines = r.output.strip().splitlines()
     assert r.exit_code == 2 and len(lines) == 2, r.output
-    assert lines[0].startswith("error: --set model.x0.T_R=10: model.x0.T_R: x0 of T_R is 10, below its min 20")
-    assert lines[1].startswith(f"error: {path}:12:11: model.u0.Q: u0 of Q is -12")
+    assert "x0 of T_R is 150" in lines[0] and "x0 of T_K is 9, above its max 5" in lines[1]
 
 
 def test_the_shipped_problems_start_inside_their_bounds():

@@ -68,15 +68,16 @@ def load_problem(path: str | Path, overrides: list[str] | None = None, allow_lar
 
 
 def check_start(problem: Problem) -> None:
-    """model.u0 within the inputs' bounds (always: it is an input the actuators applied), model.x0 within the
-    states' bounds (unless simulation.x0_outside_bounds: allow). Every such value is reported, each at its
-    place in model.x0 or model.u0 (at the bound when the value is the default 0)."""
+    """model.x0 within the states' bounds (unless simulation.x0_outside_bounds: allow). Every such value is
+    reported, each at its place in model.x0 (at the bound when the value is the default 0). model.u0 is not
+    held to the inputs' bounds: it is what the plant ran with before the controller took over (do-mpc's CSTR
+    example starts its rate term from a feed of 0, below the controller's minimum of 5)."""
     from hilo_cli.errors import SpecError, SpecErrors
 
     m, spec, smap = problem.model, problem.spec, problem.smap
-    checks = [("u0", "inputs", m.inputs, m.u_before, m.bounds["u"], spec.model.u0)]
+    checks = []
     if spec.simulation.x0_outside_bounds == "error":
-        checks.insert(0, ("x0", "states", m.states, m.x0, m.bounds["x"], spec.model.x0))
+        checks.append(("x0", "states", m.states, m.x0, m.bounds["x"], spec.model.x0))
     errors = []
     for key, section, names, values, (lb, ub), given in checks:
         for i, name in enumerate(names):
@@ -91,10 +92,7 @@ def check_start(problem: Problem) -> None:
                       f"(model.{section}.{name}.{side})"
             span = f"within [{lb[i]:g}, {ub[i]:g}]" if np.isfinite(lb[i]) and np.isfinite(ub[i]) else \
                 f"at most {ub[i]:g}" if side == "max" else f"at least {lb[i]:g}"
-            if key == "u0":
-                hint = f"the input applied before the first sample is {span}: change model.u0.{name} or the bound"
-            else:
-                hint = f"give model.x0.{name} a value {span}, or correct the bound; to start outside on purpose " \
+            hint = f"give model.x0.{name} a value {span}, or correct the bound; to start outside on purpose " \
                        "(the controller must bring the state back inside in one step) set " \
                        "simulation.x0_outside_bounds: allow, or move the bound into controller.constraints as a " \
                        "soft constraint"

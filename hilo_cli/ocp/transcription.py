@@ -125,7 +125,7 @@ class Transcription:
     def _scales_of(self, labels) -> np.ndarray:
         """The scale of every NLP variable by its label (collocation values take their variable's)."""
         m = self.model
-        table = {"x": self._sx, "u": self._su, "z": self._sz}
+        table = {"x": self._sx, "u": self._su, "uc": self._su, "z": self._sz}
         if self.collocation is not None:
             table["v"] = np.tile(np.concatenate([self._sx, self._sz]), self.collocation.nv // max(m.nx + m.nz, 1))
         kinds = [name.split(".")[0] for _, name, _ in labels]
@@ -139,6 +139,9 @@ class Transcription:
         sc = self._sx if not with_z else np.tile(np.concatenate([self._sx, np.ones(self.model.nz)]),
                                                    residual.shape[0] // max(self.model.nx + self.model.nz, 1))
         return residual / ca.DM(sc)
+
+    def _rows_u(self, residual):
+        return residual / ca.DM(self._su) if self.scaled else residual
 
     def _params(self, combo: int):
         """The parameter vector of a combination of the tree (-1: the nominal parameters)."""
@@ -228,7 +231,14 @@ class Transcription:
         prob = self._prob[k, node]
         J = J + self._weighted(prob, self._objective.stage(t, Xk, Zk, uk, pnode, dtk))
         if self._rates is not None and self._rates.any and k < self.Nc:
-            du = uk - (self._U[k - 1, leaf.nodes[k - 1]] if k > 0 else self._uprev)
+            # u_{k-1} enters stage k as a copy held by an equality: the rate term's curvature then stays inside
+            # the stage (a Hessian of stage blocks, which the SQP's block-wise convexification needs)
+            before = self._uprev
+            if k > 0:
+                before = self._var(f"uc_{k}" + (f"_{node}" if node else ""), self._su)
+                w.add(self._symbol(before), k, "uc" + tag, -np.inf, np.inf)
+                g.add(self._rows_u(before - self._U[k - 1, leaf.nodes[k - 1]]), k, "ucopy" + tag, 0.0, 0.0)
+            du = uk - before
             J = J + self._weighted(prob, self._rates.cost(du))
             rb = self._rates.bounds
             if rb.n:
@@ -294,7 +304,7 @@ class Transcription:
 
     def initial_guess(self, x0: np.ndarray, z0: np.ndarray) -> np.ndarray:
         m = self.model
-        vals = {"x": x0, "z": z0, "u": m.u_rest}
+        vals = {"x": x0, "z": z0, "u": m.u_rest, "uc": m.u_rest}
         if self.collocation is not None:
             vals["v"] = np.array(self.collocation.guess(x0, z0)).ravel()
         out = np.zeros(len(self.w.labels))
