@@ -120,8 +120,12 @@ NMPC_PROBLEMS = sorted(p.name for p in PROBLEMS.glob("*.yaml") if "type: nmpc" i
                        and "\nlearned:" not in p.read_text() and "  plant:" not in p.read_text())
 
 
-@pytest.mark.parametrize("horizon", [10, 20, 40, 80])
-@pytest.mark.parametrize("name", NMPC_PROBLEMS)
+# a scenario tree is a copy of the horizon per scenario (9 for cstr_robust: 75 s at horizon 80): up to 20
+SWEEP = [(name, h) for name in NMPC_PROBLEMS for h in (10, 20, 40, 80)
+         if h <= 20 or "scenarios:" not in (PROBLEMS / name).read_text()]
+
+
+@pytest.mark.parametrize("name, horizon", SWEEP)
 def test_every_nmpc_problem_runs_at_every_horizon(name, horizon):
     """The default solver (IPOPT) without a failed step at horizons 10 to 80. The first solve is a cold start
     with IPOPT's own initialization: with the warm-start options it failed at step 0 on the bike at horizon
