@@ -30,7 +30,9 @@ import tools  # noqa: E402
 from problems import BIKE, PATH, Plant  # noqa: E402
 
 HILO_CONFIGS = {
-    "hilo (shipped: ipopt, collocation)": [],
+    # the shipped spec under the default solver (auto: compiled SQP at 100 steps and more, IPOPT on a failed step)
+    "hilo auto (shipped: collocation)": ["controller.solver.name=auto"],
+    "hilo (shipped: ipopt, collocation)": ["controller.solver.name=ipopt"],
     "hilo ipopt rk4": ["model.discretization.method=rk4"],
     "hilo fatrop rk4": ["model.discretization.method=rk4", "controller.solver.name=fatrop"],
     "hilo sqp rk4": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod"],
@@ -109,11 +111,21 @@ def run(prob, make):
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", choices=["bike", "path"])
+    ap.add_argument("--only", choices=["bike", "path", "cstr", "cstr_robust", "cartpole"])
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of the iterating problems (interleaved)")
     ap.add_argument("--tools", help="comma-separated name prefixes, e.g. hilo,rockit")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    iterating = [args.only] if args.only in ("cstr", "cstr_robust", "cartpole") else [] if args.only else \
+        ["cstr", "cstr_robust", "cartpole"]
+    for name in iterating:  # bench/peers/iterating.py: the NLP must iterate; interleaved rounds
+        import iterating as it
+
+        only = [t.strip() for t in args.tools.split(",")] if args.tools else None
+        print("\n" + "\n".join(it.report(name, it.run_problem(name, args.rounds, only))), flush=True)
+    if iterating and args.only:
+        return
     for prob in ([BIKE] if args.only == "bike" else [PATH] if args.only == "path" else [BIKE, PATH]):
         print(f"\n== {prob.name}: N {prob.N}, dt {prob.dt}, {prob.steps} steps ==")
         print(f"{'tool':40s} {'setup s':>8s} {'med ms':>8s} {'max ms':>8s} {'iters':>6s} {'fails':>5s} {'cost':>12s} "

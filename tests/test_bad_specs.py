@@ -69,7 +69,7 @@ CASES = [
     ("wrong_version.yaml", "1:7", "unknown format version 2"),
     ("x0_unknown_state.yaml", "10:14", "'w' is not one of the model's states"),
     ("zero_horizon.yaml", "12:12", "controller.horizon: input should be greater than or equal to 1, got 0"),
-    ("compile_needs_sqp.yaml", "13:11", "controller.solver: compile and real_time_iteration need name: sqpmethod"),
+    ("compile_needs_sqp.yaml", "13:11", "controller.solver: compile needs name: sqpmethod or auto"),
     ("lqr_not_equilibrium.yaml", "12:10", "controller.x_ref: the set point is no equilibrium"),
     ("pid_unknown_measure.yaml", "12:12", "controller.measure: 'speed' is neither a state nor an output"),
     ("table_bad_keys.yaml", "13:21", "controller.stage_cost[0].ref: a reference table is a mapping"),
@@ -80,7 +80,7 @@ CASES = [
     ("cvodes_dae.yaml", "14:15", "simulation.integrator: cvodes integrates ODEs; use idas"),
     ("discrete_cvodes.yaml", "8:26", "simulation.integrator: a discrete-time model is simulated by its own update"),
     ("unknown_sim_parameter.yaml", "9:16", "'lamda' is not one of the model's parameters (hint: did you mean 'lam'?)"),
-    ("unknown_solver_option.yaml", "14:15", "controller.solver.options.max_itr: 'max_itr' is not an option hilo "
+    ("unknown_solver_option.yaml", "15:15", "controller.solver.options.max_itr: 'max_itr' is not an option hilo "
                                             "lets a spec set for ipopt: did you mean 'max_iter'?"),
     ("unknown_qp_option.yaml", "12:34", "'eps_abs' is not an option hilo lets a spec set for daqp (written "
                                         "daqp.<name>)"),

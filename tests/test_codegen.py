@@ -209,7 +209,7 @@ def test_generated_files_do_not_depend_on_where_the_spec_is(tmp_path, monkeypatc
         assert r.exit_code == 0, r.output
         outs.append({p.relative_to(tmp_path / f"out{i}"): p.read_bytes()
                      for p in sorted((tmp_path / f"out{i}").rglob("*")) if p.is_file()})
-    assert len(outs[0]) == 16 and outs[0] == outs[1] == outs[2]
+    assert len(outs[0]) == 17 and outs[0] == outs[1] == outs[2]  # with footprint.json
     assert all(b"car.yaml" not in body and str(tmp_path).encode() not in body for body in outs[0].values())
 
 

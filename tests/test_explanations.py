@@ -147,7 +147,8 @@ def test_an_iteration_limit_is_explained_and_the_problem_found_feasible(tmp_path
                                   "--set", "simulation.steps=1"])
     assert ok.exit_code == 0, ok.output
     r = CliRunner().invoke(app, ["run", str(spec), "--out", str(tmp_path / "o"), "--no-plots", "--quiet",
-                                 "--set", "simulation.steps=3", "--set", "controller.solver.max_iter=1"])
+                                 "--set", "simulation.steps=3", "--set", "controller.solver.max_iter=1",
+                                 "--set", "controller.solver.name=ipopt"])
     assert r.exit_code == 1, r.output
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     e = s["solver_statuses"]["Maximum_Iterations_Exceeded"]
@@ -171,7 +172,7 @@ def test_a_qp_solvers_code_is_explained_by_its_solver(tmp_path):
 
 
 def test_the_table():
-    p = load_problem(PROBLEMS / "bike_setpoint.yaml", ["controller.solver.options={max_iter: 7}"])
+    p = load_problem(PROBLEMS / "bike_setpoint.yaml", ["controller.solver.name=ipopt", "controller.solver.options={max_iter: 7}"])
     assert "(7)" in explain("Maximum_Iterations_Exceeded", p.spec)["meaning"]  # the option wins, as in IPOPT
     assert explain("Solve_Succeeded", p.spec)["ok"] and explain("Solve_Succeeded", p.spec)["try"] is None
     assert lookup("-1", "daqp") is BY_CODE[("daqp", "-1")] and lookup("-1", "osqp") is None

@@ -67,7 +67,8 @@ def test_cost_on_an_output_and_on_a_definition():
 
 def test_solver_options_reach_ipopt(tmp_path):
     r = CliRunner().invoke(app, ["run", str(PROBLEMS / "bike_setpoint.yaml"), "--out", str(tmp_path / "o"),
-                                 "--no-plots", "--set", "controller.solver.options={max_iter: 1}",
+                                 "--no-plots", "--set", "controller.solver.name=ipopt",
+                                 "--set", "controller.solver.options={max_iter: 1}",
                                  "--set", "simulation.steps=2"])
     assert r.exit_code == 1
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
@@ -99,7 +100,9 @@ model:
 
 
 def test_warm_start_changes_nothing_but_speed():
-    text = (PROBLEMS / "bike_setpoint.yaml").read_text().replace("steps: 100", "steps: 50")
+    # IPOPT: its warm start is the one that saves iterations (the SQP of solver auto takes one either way)
+    text = (PROBLEMS / "bike_setpoint.yaml").read_text().replace("steps: 100", "steps: 50").replace(
+        "  horizon: 20", "  horizon: 20\n  solver: {name: ipopt}")
     warm = run_closed_loop(problem_from_text(text))
     cold = run_closed_loop(problem_from_text(text.replace("  horizon: 20", "  horizon: 20\n  warm_start: false")))
     np.testing.assert_allclose(warm.X, cold.X, atol=1e-5)

@@ -18,7 +18,8 @@ BIKE, CAR, DI = (str(PROBLEMS / f) for f in ("bike_setpoint.yaml", "lateral_car_
 @pytest.mark.parametrize("args,message", [
     (["validate", BIKE, "--set", "controller.horizon=10000"], "the NLP's variables would be 180,004, more than "
                                                               "hilo sets up without --allow-large (20,000)"),
-    (["validate", CAR, "--set", "controller.horizon=600"], "the QP's variables (daqp) would be 2,403"),
+    (["validate", CAR, "--set", "controller.horizon=600", "--set", "controller.solver.name=daqp"],
+     "the QP's variables (daqp) would be 2,403"),
     (["codegen", CAR, "--out", "OUT", "--set", "controller.horizon=10000", "--set", "controller.solver.name=osqp"],
      "the generated solver's inputs (horizon x inputs) would be 10,000, more than hilo sets up without "
      "--allow-large (1,000)"),
@@ -36,7 +37,8 @@ def test_too_large_problems_are_refused_at_once(tmp_path, args, message):
 
 
 def test_allow_large_lifts_the_limit():
-    r = CliRunner().invoke(app, ["validate", CAR, "--set", "controller.horizon=600", "--allow-large"])
+    r = CliRunner().invoke(app, ["validate", CAR, "--set", "controller.horizon=600", "--set",
+                                 "controller.solver.name=daqp", "--allow-large"])
     assert r.exit_code == 0 and ": ok (" in r.output, r.output
 
 

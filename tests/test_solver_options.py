@@ -75,14 +75,14 @@ def test_options_naming_files_libraries_or_compilers_are_refused_by_name(solver)
 
 def test_an_unknown_option_is_refused_at_its_key(tmp_path):
     spec = tmp_path / "s.yaml"
-    spec.write_text(NLP_SPEC.read_text().replace("controller:\n", "controller:\n  solver:\n    options: "
-                                                                  "{max_itr: 20}\n", 1))
+    spec.write_text(NLP_SPEC.read_text().replace("controller:\n", "controller:\n  solver:\n    name: ipopt\n"
+                                                                  "    options: {max_itr: 20}\n", 1))
     with pytest.raises(SpecError) as e:
         load_problem(spec)
     line = next(i for i, t in enumerate(spec.read_text().splitlines(), 1) if "max_itr" in t)
     assert e.value.format().startswith(f"{spec}:{line}:")
     assert "'max_itr' is not an option hilo lets a spec set for ipopt: did you mean 'max_iter'?" in e.value.format()
     with pytest.raises(SpecError, match="expects one of 'mumps', got 'ma57'"):
-        load_problem(NLP_SPEC, ["controller.solver.options={linear_solver: ma57}"])
+        load_problem(NLP_SPEC, ["controller.solver.name=ipopt", "controller.solver.options={linear_solver: ma57}"])
     with pytest.raises(SpecError, match="expects a number > 0, got -1"):
-        check_problem(load_problem(NLP_SPEC, ["controller.solver.options={tol: -1}"]))
+        check_problem(load_problem(NLP_SPEC, ["controller.solver.name=ipopt", "controller.solver.options={tol: -1}"]))

@@ -54,7 +54,10 @@ def test_every_shipped_problem_passes_its_golden_and_a_changed_weight_fails_its_
     lines = {ln.split()[1]: ln for ln in r.output.splitlines() if ln[:4] in ("PASS", "FAIL", "ERRO")}
     failed = [name for name, ln in lines.items() if not ln.startswith("PASS")]
     assert failed == ["bike_setpoint"], r.output
-    assert " at step " in lines["bike_setpoint"] and f"{n} specs: {n - 1} passed, 1 failed" in r.output
+    # IPOPT moved the trajectory by ~1e-9 with the weight; auto's SQP solution does not move it (the input saturates
+    # until v = 2 is reached exactly), so the cost is what differs
+    assert (" at step " in lines["bike_setpoint"] or "closed_loop_cost" in lines["bike_setpoint"]) and \
+        f"{n} specs: {n - 1} passed, 1 failed" in r.output
     junitparser = pytest.importorskip("junitparser")
     xml = junitparser.JUnitXml.fromfile(str(junit))
     cases = [c for s in xml for c in s]
@@ -201,7 +204,8 @@ def test_failed_runs_unreadable_goldens_and_bad_paths(tmp_path):
     r = cli("suite", "run", suite, "--work", tmp_path / "w")
     assert r.exit_code == 2 and "ERROR pid_fopdt" in r.output and "FAIL  lqr_cartpole" in r.output, r.output
     assert "is unreadable (JSONDecodeError" in r.output
-    failing = PROBLEMS.joinpath("lmpc_double_integrator.yaml").read_text().replace("steps: 120", "steps: 5")
+    failing = PROBLEMS.joinpath("lmpc_double_integrator.yaml").read_text().replace(
+        "steps: 120", "steps: 5\n  x0_outside_bounds: allow")  # a run that starts outside, and fails
     (suite / "pid_fopdt.yaml").write_text(PROBLEMS.joinpath("pid_fopdt.yaml").read_text())
     (suite / "lmpc.yaml").write_text(failing.replace("  x0: {pos: 2, vel: 0}", "  x0: {pos: 2, vel: 0.9}"))
     r = cli("suite", "update", suite / "lmpc.yaml", "--work", tmp_path / "w")

@@ -103,5 +103,8 @@ def _loop(problem, quiet: bool, kw: dict):
 def _report(problem, res, summ: dict, out_dir: Path) -> None:
     med = summ["solve_time_s"]["median"]
     timing = f", median solve {med * 1e3:.2f} ms" if med is not None else ""
+    from hilo_cli.output.solver_mode import mode_words
+
+    timing += mode_words(summ)  # the solver mode that ran, IPOPT's fallbacks
     typer.echo(f"{problem.spec.name}: {res.steps} steps, closed-loop cost {summ['closed_loop_cost']:.6g}, "
                f"max violation {summ['max_constraint_violation']:.3g}{timing} -> {out_dir}")

@@ -34,6 +34,8 @@ class SolveInfo:
     cost: float
     dt: float | None = None  # the interval the plant should run for, when the controller chose it
     extra: dict = field(default_factory=dict)  # controller-internal values to record (path variable, slacks)
+    mode: str = ""  # the solver mode that gave this step (NMPC's, e.g. 'sqpmethod compiled (...)')
+    fallback: bool = False  # the step's first solver (mode) failed and IPOPT solved it from the same start
 
 
 @dataclass(frozen=True)
@@ -101,6 +103,7 @@ _KINDS: dict[str, type | str] = {
     "nmpc": "hilo_cli.control.nmpc:NMPC",
     "lmpc": "hilo_cli.control.lmpc:LinearMPC",
     "lmpc.generated": "hilo_cli.control.generated:GeneratedMPC",
+    "lmpc.auto": "hilo_cli.control.lmpc_auto:AutoLinearMPC",
     "lqr": "hilo_cli.control.lqr:LQRController",
     "pid": "hilo_cli.control.pid:PIDController",
     "learned": "hilo_cli.control.learned:LearnedLaw",

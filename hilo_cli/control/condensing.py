@@ -104,18 +104,21 @@ def condense(A, B, Q, R, P, N: int, u_lb, u_ub, x_lb, x_ub, c=None, S=None, rate
         Gamma[k * nx:(k + 1) * nx] = A @ Gamma[(k - 1) * nx:k * nx]
         Gamma[k * nx:(k + 1) * nx, (k - 1) * nu:k * nu] += B
         w[k * nx:(k + 1) * nx] = A @ w[(k - 1) * nx:k * nx] + c
-    Qbar = np.zeros(((N + 1) * nx, (N + 1) * nx))
+    # Qbar = blkdiag(Q, ..., Q, P) is applied stage by stage (a dense Qbar is ((N+1) nx)^2 numbers: 215 MB at
+    # 64 states and N = 80)
+    QG, Qw = np.empty_like(Gamma), np.empty_like(w)
+    QPhi = np.empty_like(Phi)
     for k in range(N + 1):
-        Qbar[k * nx:(k + 1) * nx, k * nx:(k + 1) * nx] = P if k == N else Q
-    Rbar = np.kron(np.eye(N), R)
-    H = 2.0 * (Gamma.T @ Qbar @ Gamma + Rbar)
+        s, W = slice(k * nx, (k + 1) * nx), (P if k == N else Q)
+        QG[s], Qw[s], QPhi[s] = W @ Gamma[s], W @ w[s], W @ Phi[s]
+    H = 2.0 * (Gamma.T @ QG + np.kron(np.eye(N), R))
     # the increments D U - (p, 0, ..., 0): D is block bidiagonal (I, -I)
     D = np.eye(N * nu) - np.eye(N * nu, k=-nu)
     S = np.zeros((nu, nu)) if S is None else np.atleast_2d(np.asarray(S, float))
     if np.any(S):
         H = H + 2.0 * D.T @ np.kron(np.eye(N), S) @ D
     H = 0.5 * (H + H.T)
-    F = 2.0 * Gamma.T @ Qbar @ Phi
+    F = 2.0 * QG.T @ Phi
     G = np.zeros((N * nu, nu))
     G[:nu] = -2.0 * S
     rows_E, lb0, ub0, rows_L, rows_M = [], [], [], [], []
@@ -137,11 +140,11 @@ def condense(A, B, Q, R, P, N: int, u_lb, u_ub, x_lb, x_ub, c=None, S=None, rate
             ub0.append(float(top))
     m = len(rows_E)
     return CondensedQP(
-        H=H, F=F, f0=2.0 * Gamma.T @ Qbar @ w, u_lb=np.tile(np.broadcast_to(np.asarray(u_lb, float), (nu,)), N),
+        H=H, F=F, f0=2.0 * QG.T @ w, u_lb=np.tile(np.broadcast_to(np.asarray(u_lb, float), (nu,)), N),
         u_ub=np.tile(np.broadcast_to(np.asarray(u_ub, float), (nu,)), N),
         E=np.array(rows_E).reshape(m, N * nu), lb0=np.array(lb0), ub0=np.array(ub0),
-        L=np.array(rows_L).reshape(m, nx), Phi=Phi, Gamma=Gamma, w=w, const=Phi.T @ Qbar @ Phi,
-        c1=2.0 * Phi.T @ Qbar @ w, c0=float(w @ Qbar @ w), G=G, M=np.array(rows_M).reshape(m, nu), S=S,
+        L=np.array(rows_L).reshape(m, nx), Phi=Phi, Gamma=Gamma, w=w, const=Phi.T @ QPhi,
+        c1=2.0 * QPhi.T @ w, c0=float(w @ Qw), G=G, M=np.array(rows_M).reshape(m, nu), S=S,
         p0=np.zeros(nu) if p0 is None else np.asarray(p0, float), rate_rows=len(rate_rows), _nu=nu)
 
 

@@ -248,7 +248,11 @@ class LinearMPC(ControllerKind):
 
     @classmethod
     def from_problem(cls, problem: Problem) -> "LinearMPC":
+        """The sparse QP of the spec's solver (DAQP where it says auto: solver.name auto's own routes are
+        control/lmpc_auto.py's)."""
         s = problem.spec.controller.solver
+        if s.name == "auto":
+            s = s.model_copy(update={"name": "daqp"})
         d = linear_mpc_data(problem)
         if d.has_rates and s.name == "hpipm":
             what = "rate_cost" if d.S is not None else "rate_bounds"
@@ -277,8 +281,9 @@ class LinearMPC(ControllerKind):
     def sizes(cls, problem: Problem) -> list[Size]:
         c, m = problem.spec.controller, problem.model
         slacks = c.horizon * sum(1 for b in c.rate_bounds if b.soft is not None)
-        return [Size(f"the QP's variables ({c.solver.name})", c.horizon * (m.nx + m.nu) + m.nx + slacks,
-                     MAX_QP_VARIABLES[c.solver.name], ("controller", "horizon"))]
+        name = "daqp" if c.solver.name == "auto" else c.solver.name
+        return [Size(f"the QP's variables ({name})", c.horizon * (m.nx + m.nu) + m.nx + slacks,
+                     MAX_QP_VARIABLES[name], ("controller", "horizon"))]
 
     def _arguments(self, x: np.ndarray) -> tuple[dict, float]:
         """The QP's arguments at the state x (and the last input), and the constant its cost lacks."""

@@ -8,9 +8,12 @@ from hilo_cli.ocp.transcription import Transcription
 from hilo_cli.spec.solver_options import CASADI_NLP
 
 
-def solver_options(ctrl, tr: Transcription, warm: bool) -> tuple[str, dict]:
-    """The plugin's name and nlpsol's options; ``warm``: for solves that start from a previous solution."""
+def solver_options(ctrl, tr: Transcription, warm: bool, plan=None) -> tuple[str, dict]:
+    """The plugin's name and nlpsol's options; ``warm``: for solves that start from a previous solution;
+    ``plan``: auto's choice (control/solver_auto.py), which names the solver, its iterations and its Hessian."""
     s = ctrl.solver
+    if plan is not None:
+        s = s.model_copy(update={"name": plan.name, "max_iter": plan.max_iter})
     opts: dict = {"print_time": False, "expand": s.expand and not tr.uses_rootfinder, "error_on_fail": False}
     plugin: dict = {}
     if s.name == "ipopt":
@@ -28,7 +31,8 @@ def solver_options(ctrl, tr: Transcription, warm: bool) -> tuple[str, dict]:
                      # an indefinite Hessian (any nonconvex problem) makes the QP nonconvex, which qrqp cannot
                      # solve: clip its negative eigenvalues (block by block, cheap on small problems). On the
                      # dense Hessian of single shooting CasADi's convexification broke the solve (no status)
-                     "convexify_strategy": "none" if tr.single else "eigen-clip"})
+                     "convexify_strategy": plan.convexify if plan is not None else
+                     "none" if tr.single else "eigen-clip"})
     for key, val in s.options.items():  # checked against spec/solver_options.py's allow-lists
         if key in CASADI_NLP or s.name == "sqpmethod":
             opts[key] = val

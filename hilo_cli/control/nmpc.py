@@ -11,7 +11,9 @@ import numpy as np
 from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo, solver_message
 from hilo_cli.control.compiled_nmpc import compile_step, kkt_residuals
 from hilo_cli.control.nlp_options import solver_options
-from hilo_cli.errors import SpecError
+from hilo_cli.control.solver_auto import DEMOTE_FAILURES, DEMOTE_WINDOW, Demotion, ipopt_alone, ipopt_twin
+from hilo_cli.control.solver_auto import plan as auto_plan
+from hilo_cli.errors import SpecError, ToolchainError
 from hilo_cli.lang.functions import FunctionTable
 from hilo_cli.load.data_files import DataFiles
 from hilo_cli.load.source_map import SourceMap
@@ -33,32 +35,49 @@ class NMPC(ControllerKind):
     on long horizons."""
 
     def __init__(self, model: DynamicModel, objective: ControlObjective, ctrl, plant_nx: int | None = None,
-                 plant_nu: int | None = None, compile_step_function: bool = True):
+                 plant_nu: int | None = None, compile_step_function: bool = True, steps: int | None = None):
         self.model, self.ctrl = model, ctrl
         self.plant_nx = model.nx if plant_nx is None else plant_nx
         self.plant_nu = model.nu if plant_nu is None else plant_nu
         # x_0 as a parameter makes the SQP's QPs smaller; IPOPT and fatrop (structure detection) keep the variable
-        self.tr = tr = Transcription(model, objective, ctrl, fix_x0=ctrl.solver.name == "sqpmethod")
+        auto = ctrl.solver.name == "auto"
+        sqp = ctrl.solver.name == "sqpmethod" or (auto and not ipopt_alone(ctrl))
+        self.tr = tr = Transcription(model, objective, ctrl, fix_x0=sqp)
+        # solver auto: the mode of control/solver_auto.py (None when the spec pins a solver)
+        self.plan = plan = auto_plan(ctrl, model, steps, len(tr.w.labels)) if auto else None
+        if plan is not None and plan.name == "ipopt" and sqp:  # too large for qrqp: IPOPT's own NLP
+            self.tr = tr = Transcription(model, objective, ctrl)
         self.warm_start = ctrl.warm_start
         self._w_shift, self._g_shift = tr.w.shift_map(), tr.g.shift_map()
         if self.plant_nx < model.nx and not ctrl.solver.real_time_iteration:
             # path following: the path variable's guess is not shifted (ocp/path_following.py says why)
             self._w_shift = hold_path_variable(tr.w.labels, self._w_shift, self.plant_nx)
-        name, cold = solver_options(ctrl, tr, warm=False)
-        _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start)
+        name, cold = solver_options(ctrl, tr, warm=False, plan=plan)
+        _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start, plan=plan)
         self.solver_name = name
         self.cold_solver = ca.nlpsol("nmpc", name, tr.nlp, cold)
         self.solver = self.cold_solver if warm == cold else ca.nlpsol("nmpc_warm", name, tr.nlp, warm)
         self._compiled = None
         self._kkt = kkt_residuals(tr) if name == "sqpmethod" else None
-        if ctrl.solver.compile and compile_step_function:
-            self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration)
+        if (plan.compile if plan else ctrl.solver.compile) and compile_step_function:
+            try:
+                self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration)
+            except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
+                if plan is None:
+                    raise
+                self.plan = plan = plan.not_compiled(f"compiling failed: {str(e).strip().splitlines()[0][:120]}")
         # a real-time iteration whose QP fails leaves a step that can lie far outside the bounds (qrqp on the
         # race car: 10 of 300 steps, up to 15 out): that sample is solved by IPOPT from the same start instead
-        self._fallback = ca.nlpsol("nmpc_fallback", "ipopt", tr.nlp, {
-            "print_time": False, "expand": ctrl.solver.expand and not tr.uses_rootfinder, "error_on_fail": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "tol": ctrl.solver.tol, "max_iter": ctrl.solver.max_iter,
-                      "bound_relax_factor": 0.0}}) if ctrl.solver.real_time_iteration else None
+        self._fallback = self._fallback_cold = None
+        if ctrl.solver.real_time_iteration or (plan is not None and plan.name != "ipopt"):
+            twin = ipopt_twin(ctrl)
+            self._fallback_cold = ca.nlpsol("nmpc_fallback", "ipopt", tr.nlp, solver_options(twin, tr, False)[1])
+            # auto: a warm step's fallback warm starts as the pinned IPOPT loop does (cold options from a warm
+            # point failed the cart-pole at N = 10 where the pinned loop did not)
+            self._fallback = self._fallback_cold if plan is None else ca.nlpsol(
+                "nmpc_fallback_warm", "ipopt", tr.nlp, solver_options(twin, tr, twin.warm_start)[1])
+        self.mode = plan.label if plan else name + (" compiled" if self._compiled is not None else "")
+        self._demotion = Demotion()
         self.reset()
 
     def reset(self) -> None:
@@ -100,7 +119,8 @@ class NMPC(ControllerKind):
     def from_problem(cls, problem: Problem, compile_step_function: bool = True) -> "NMPC":
         m, ctrl = problem.model, problem.spec.controller
         try:
-            return cls(problem.controller_model, problem.objective, ctrl, m.nx, m.nu, compile_step_function)
+            return cls(problem.controller_model, problem.objective, ctrl, m.nx, m.nu, compile_step_function,
+                       problem.spec.simulation.steps)
         except RuntimeError as e:  # CasADi refuses an option it does not know, or one of the wrong type
             raise SpecError(f"{ctrl.solver.name} refused its options: {solver_message(e)}",
                             problem.smap.locate(("controller", "solver", "options")), "controller.solver.options",
@@ -231,14 +251,21 @@ class NMPC(ControllerKind):
     def _solve_fallback(self, xc: np.ndarray, t: float, z0: np.ndarray, why: str):
         tr, m = self.tr, self.model
         p = tr.parameters(xc, m.p_values, t, self.u_prev)
-        w0, lw0, lg0 = self._guess(xc, z0)
+        # the same start the failed step had (the compiled step's inputs hold it; its outputs are the failure)
+        w0, lw0, lg0 = (a.copy() for a in self._compiled.args[:3]) if self._compiled is not None else \
+            self._guess(xc, z0)
+        fallback = self._fallback if self.prev is not None else self._fallback_cold
         try:
-            sol = self._fallback(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+            sol = fallback(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
         except RuntimeError as e:  # an evaluation error (NaN): the failed iteration stands
             return w0, lw0, lg0, float("nan"), False, f"{why}; IPOPT after it: {solver_message(e)}", -1
-        stats = self._fallback.stats()
+        stats = fallback.stats()
         w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
-        status = f"{stats.get('return_status', 'unknown')} (IPOPT, after a failed real-time iteration: {why})"
+        what = "real-time iteration" if self.ctrl.solver.real_time_iteration else "step of " + self.mode
+        status = f"{stats.get('return_status', 'unknown')} (IPOPT, after a failed {what}: {why})"
+        if self._compiled is not None:  # the next compiled step starts from IPOPT's solution
+            for buf, val in zip(self._compiled.res, (w, lw, lg)):
+                buf[:] = val
         return w, lw, lg, float(sol["f"]), bool(stats.get("success", False)), status, int(stats.get("iter_count", -1))
 
     def solve(self, x: np.ndarray, t: float = 0.0, z0: np.ndarray | None = None) -> tuple[np.ndarray, SolveInfo]:
@@ -250,9 +277,12 @@ class NMPC(ControllerKind):
         start = time.perf_counter()
         run = self._solve_compiled if self._compiled is not None else self._solve_nlp
         w, lw, lg, f, ok, status, iters = run(xc, t, z0)
-        if not ok and self._fallback is not None:
+        mode, fell_back = self.mode, not ok and self._fallback is not None
+        if fell_back:
             w, lw, lg, f, ok, status, iters = self._solve_fallback(xc, t, z0, status)
         elapsed = time.perf_counter() - start
+        if self.plan is not None and self._fallback is not None and self._demotion.failed(not fell_back):
+            self._demote()
         self.prev = (w, lw, lg)
         self.last_solution = w
         u_full = w[tr.u_idx[0]] * tr.w_scale[tr.u_idx[0]]
@@ -270,7 +300,20 @@ class NMPC(ControllerKind):
         dt = float(w[tr.dt_idx[0]]) if len(tr.dt_idx) else None
         if dt is not None:
             extra["horizon_time"] = float(np.sum(w[tr.dt_idx]))
-        return u_full[:self.plant_nu], SolveInfo(ok, status, iters, elapsed, f, dt, extra)
+        return u_full[:self.plant_nu], SolveInfo(ok, status, iters, elapsed, f, dt, extra, mode, fell_back)
+
+    def _demote(self) -> None:
+        """auto's fast mode failed too often: IPOPT (its own cold and warm instances) runs the rest of the loop."""
+        twin, tr = ipopt_twin(self.ctrl), self.tr
+        _, cold = solver_options(twin, tr, warm=False)
+        _, warm = solver_options(twin, tr, warm=twin.warm_start)
+        if self._compiled is not None:  # the last solution, out of the compiled step's buffers
+            self.prev = tuple(np.array(b) for b in self._compiled.res[:3])
+        self.cold_solver = ca.nlpsol("nmpc", "ipopt", tr.nlp, cold)
+        self.solver = ca.nlpsol("nmpc_warm", "ipopt", tr.nlp, warm)
+        self._compiled = self._fallback = self._fallback_cold = self._kkt = None
+        self.mode = f"ipopt (from step {self._demotion.at_step}: the SQP method failed {DEMOTE_FAILURES} of " \
+                    f"{DEMOTE_WINDOW} steps)"
 
     def predicted_states(self) -> np.ndarray:
         """The states x_0..x_N of the last solution, (N + 1) x nx."""

@@ -18,6 +18,7 @@ from hilo_cli.loop.metrics import closed_loop_cost, constraint_violation
 from hilo_cli.loop.problem import Problem
 from hilo_cli.output.explanations import explanations
 from hilo_cli.output.folder import check_target, staged
+from hilo_cli.output.solver_mode import solver_mode
 
 
 def package_versions() -> dict:
@@ -112,6 +113,7 @@ def summary(problem: Problem, res: LoopResult) -> dict:
     out = _summary(problem, res)
     steps = out.pop("steps")
     out.update(explanations(problem, res))  # the time unit, the statuses in words (output/explanations.py)
+    out.update(solver_mode(res))  # which solver gave the steps, IPOPT's fallbacks (output/solver_mode.py)
     out["steps"] = steps  # the long list last
     return out
 
@@ -137,6 +139,9 @@ def _summary(problem: Problem, res: LoopResult) -> dict:
             "median": json_number(np.median(times)) if times.size else None,
             "max": json_number(times.max()) if times.size else None,
             "total": json_number(times.sum()) if times.size else None,
+            # the first solve starts cold (no warm start, first factorizations); the others are warm
+            "first": json_number(times[0]) if times.size else None,
+            "warm_median": json_number(np.median(times[1:])) if times.size > 1 else None,
         },
         "final_state": {n: json_number(v) for n, v in zip(m.states, res.X[-1])},
         "controller": problem.spec.controller.type if problem.spec.controller else None,

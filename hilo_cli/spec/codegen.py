@@ -12,6 +12,15 @@ from pydantic_core import PydanticCustomError
 from hilo_cli.spec.base import Strict
 
 
+class Target(Strict):
+    """The board the generated solver must fit: `hilo codegen` and `hilo hil` refuse a solver whose estimated
+    flash or RAM exceeds it (docs/embedded.md)."""
+
+    flash_kb: float = Field(256.0, gt=0, description="Flash for the solver's code and constant data, kB (1024 "
+                                                      "bytes). Default: 256 (a Cortex-M4 such as the STM32F401).")
+    ram_kb: float = Field(64.0, gt=0, description="RAM for the solver's static data and stack, kB. Default: 64.")
+
+
 class Codegen(Strict):
     """The C solver generated for an lmpc controller (condensed QP, no heap, fixed iteration bound), or the C
     forward pass of a learned controller's law (which reads precision and name only)."""
@@ -48,3 +57,7 @@ class Codegen(Strict):
                                                         "Default: 10.")
     penalty: float | None = Field(None, gt=0, description="fgm: the augmented-Lagrangian penalty. Default: "
                                   "lambda_max(H) / lambda_max(E'E).")
+    target: Target | None = Field(default_factory=Target, description="The board's flash and RAM: the estimate "
+                                  "of the solver's (printed by hilo codegen, in footprint.json) must fit, or "
+                                  "codegen refuses the problem; null: no check. Default: {flash_kb: 256, ram_kb: "
+                                  "64}.")

@@ -149,9 +149,12 @@ class Solver(Strict):
     """The NLP solver and its options."""
 
     name: Literal["auto", "ipopt", "fatrop", "sqpmethod"] = Field(
-        "ipopt", description="auto (the fastest mode the problem supports, with IPOPT on a failed step), ipopt (interior point; the most robust), fatrop (interior point exploiting the "
+        "auto", description="auto (CasADi's SQP method, compiled when the run has at least 100 steps and a C "
+                             "compiler is found, with IPOPT solving any step it fails from the same start; IPOPT "
+                             "alone for free_dt; docs/control.md says which mode runs which problem), ipopt "
+                             "(interior point; the most robust), fatrop (interior point exploiting the "
                              "optimal-control structure) or sqpmethod (CasADi's SQP with the QP solver qpsol; the "
-                             "fastest on small smooth problems, and the one that compiles). Default: ipopt.")
+                             "fastest on small smooth problems, and the one that compiles). Default: auto.")
     qpsol: Literal["qrqp", "qpoases"] = Field(
         "qrqp", description="QP solver inside sqpmethod: qrqp (active set, compiles) or qpoases. "
                             "Default: qrqp.")
@@ -159,29 +162,44 @@ class Solver(Strict):
         default_factory=dict, description="Options of the solver, from an allow-list per solver of numeric and "
                                           "enumerated options (docs/security.md), e.g. {tol: 1e-8, max_iter: 200, "
                                           "mu_strategy: adaptive}; 'ipopt.tol' names the solver's explicitly. "
-                                          "Default: none.")
+                                          "Not with auto (pin the solver they are for). Default: none.")
     tol: float = Field(1e-8, gt=0, description="Convergence tolerance (optimality and feasibility). Default: 1e-8.")
-    max_iter: int = Field(500, ge=1, description="Iteration limit per solve. Default: 500.")
+    max_iter: int = Field(500, ge=1, description="Iteration limit per solve (auto: its SQP steps stop at 50 and "
+                                                 "IPOPT takes over). Default: 500.")
     expand: bool = Field(True, description="Expand the problem to scalar form (faster for small problems). "
                                            "Default: true.")
-    compile: bool = Field(False, description="Generate C for the whole solver step, compile it with the system "
-                                             "compiler (cached by a hash of the problem) and call it once per "
-                                             "sample. sqpmethod with qrqp only. Default: false.")
+    compile: bool | None = Field(None, description="Generate C for the whole solver step, compile it with the "
+                                                   "system compiler (cached by a hash of the problem) and call it "
+                                                   "once per sample. sqpmethod or auto with qrqp. Default: auto "
+                                                   "compiles runs of at least 100 steps, sqpmethod never.")
     real_time_iteration: bool = Field(False, description="One SQP iteration per sample (real-time iteration): "
                                       "the shifted previous solution is linearized once and one QP is solved. The "
                                       "fastest mode; a step counts as successful when its QP is solved, not when "
                                       "the NLP has converged; a step whose QP fails is solved by IPOPT from the same "
-                                      "start instead (its status says so). sqpmethod only. Default: false.")
+                                      "start instead (its status says so). sqpmethod only (an approximation, which "
+                                      "auto never makes). Default: false.")
 
     @field_validator("options")
     @classmethod
     def _allowed(cls, v, info: ValidationInfo):
-        return _allowed_options(v, info.data.get("name"), NLP_SOLVERS)
+        name = info.data.get("name")
+        if name == "auto" and v:
+            for key, value in v.items():  # an option no spec may set is refused for what it is
+                problem = option_problem("ipopt", key, value, NLP_SOLVERS)
+                if problem is not None and problem.endswith("which a spec may not do"):
+                    raise PydanticCustomError("solver_option", "{message}", {"message": problem, "option": key})
+            raise PydanticCustomError("solver_option", "{message}", {"option": next(iter(v)), "message": (
+                "options are for the solver they name, and auto runs more than one: pin name: ipopt or "
+                "sqpmethod to set them")})
+        return _allowed_options(v, name, NLP_SOLVERS)
 
     @model_validator(mode="after")
     def _combinations(self):
-        if (self.compile or self.real_time_iteration) and self.name != "sqpmethod":
-            raise PydanticCustomError("solver", "compile and real_time_iteration need name: sqpmethod", {})
+        if self.real_time_iteration and self.name != "sqpmethod":
+            raise PydanticCustomError("solver", "real_time_iteration needs name: sqpmethod (auto solves every "
+                                      "step to the tolerance)", {})
+        if self.compile and self.name not in ("sqpmethod", "auto"):
+            raise PydanticCustomError("solver", "compile needs name: sqpmethod or auto", {})
         if self.compile and self.qpsol != "qrqp":
             raise PydanticCustomError("solver", "compile needs qpsol: qrqp (the QP solver CasADi can generate "
                                       "as C)", {})
@@ -275,10 +293,13 @@ TerminalWeight = Annotated[Any, BeforeValidator(_weight_or_dare), WithJsonSchema
 class QPSolver(Strict):
     """The QP solver of linear MPC."""
 
-    name: Literal["qpoases", "osqp", "daqp", "hpipm", "qrqp", "generated"] = Field(
-        "daqp", description="CasADi conic solver, or generated: the C solver of the spec's codegen section, "
-                            "compiled with the system compiler and called through ctypes. Default: daqp (a dual "
-                            "active-set method, exact).")
+    name: Literal["auto", "qpoases", "osqp", "daqp", "hpipm", "qrqp", "generated"] = Field(
+        "auto", description="auto: the fastest route for the problem's size (docs/control.md): the generated C "
+                            "solver (double precision, compiled once into the cache) where its Gram matrix fits, "
+                            "else DAQP on the condensed QP for a small N n_u, else HPIPM on the sparse QP "
+                            "(DAQP or OSQP with rate terms); summary.json's solver_mode says which ran. Or a "
+                            "CasADi conic solver by name, or generated: the C solver of the spec's codegen "
+                            "section, compiled with the system compiler and called through ctypes. Default: auto.")
     options: dict[str, float | int | str | bool] = Field(default_factory=dict, description="Options of the QP "
                                                          "solver, from an allow-list per solver (docs/security.md):"
                                                          " qpOASES and qrqp by name, OSQP, DAQP and HPIPM as "

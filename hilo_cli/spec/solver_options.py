@@ -97,7 +97,7 @@ HPIPM = {"mode": enum("speed_abs", "speed", "balance", "robust"), "iter_max": CO
 # solver name -> (options by plain key, options by "<solver>.<key>", prefix)
 NLP_SOLVERS = {"ipopt": (CASADI_NLP, IPOPT), "fatrop": (CASADI_NLP, FATROP), "sqpmethod": (SQPMETHOD, {})}
 QP_SOLVERS = {"qpoases": (QPOASES, {}), "qrqp": (QRQP, {}), "osqp": ({}, OSQP), "daqp": ({}, DAQP),
-              "hpipm": ({}, HPIPM), "generated": ({}, {})}
+              "hpipm": ({}, HPIPM), "generated": ({}, {}), "auto": ({}, {})}
 
 # options that name files, load libraries or plugins, or compile code: refused by name, whatever the solver
 _FILES = "names a file hilo would write or read outside the spec's folder"

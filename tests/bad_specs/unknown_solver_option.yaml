@@ -11,4 +11,5 @@ controller:
   type: nmpc
   stage_cost: [{var: x, ref: 1}]
   solver:
+    name: ipopt
     options: {max_itr: 50}

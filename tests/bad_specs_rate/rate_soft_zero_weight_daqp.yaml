@@ -12,3 +12,4 @@ controller:
   type: lmpc
   rate_bounds:
     - {var: u1, max: 0.2, soft: {weight: 0, linear_weight: 10}}
+  solver: {name: daqp}

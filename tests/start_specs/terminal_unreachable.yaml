@@ -16,6 +16,7 @@ model:
 controller:
   type: nmpc
   horizon: 10
+  solver: {name: ipopt}  # the statuses below are IPOPT's
   stage_cost:
     - {vars: [pos, vel], weight: [1, 0.1]}
     - {var: u, weight: 0.01}

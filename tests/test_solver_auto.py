@@ -1,0 +1,152 @@
+"""controller.solver.name: auto (the NMPC default) against IPOPT on every shipped NMPC problem without learned
+components, its fallbacks to IPOPT as summary.json counts them, its compile cache, a machine without a C
+compiler, and its speed on the bike set point.
+
+"Equal within the solver tolerance": both loops are held against a third, IPOPT at tol 1e-11 (the NLPs
+solved almost exactly). IPOPT at the default tol 1e-8 already moves some loops visibly from it (the CSTR's
+cooling input Q_dot, nearly free in its cost, by ~8 kW of 8500), so a fixed threshold would either fail IPOPT
+itself or prove nothing elsewhere: auto passes when its distance to the exact loop, state by state and input by
+input in units of the variable's range along the loops, is at most 10 times IPOPT's own (plus 1e-6 of the range).
+"""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import hilo_cli.control.solver_auto as solver_auto
+from hilo_cli.cli.app import app
+from hilo_cli.errors import SpecError
+from hilo_cli.loop.closed_loop import run_closed_loop
+from hilo_cli.loop.problem import load_problem
+
+from helpers import PROBLEMS, table
+
+# the shipped NMPC problems without learned components (those train first; measured in the report instead)
+NMPC_PROBLEMS = ["bike_setpoint", "bike_trajectory", "bike_path_following", "cartpole_swingup", "cstr_nominal",
+                 "cstr_robust", "double_integrator_discrete", "soft_constraint_double_integrator",
+                 "min_time_double_integrator", "race_car_nominal", "race_car_truth", "tank_dae"]
+STEPS = {"cstr_robust": 8, "cartpole_swingup": 15}
+
+
+def loop(name, *overrides, steps=20):
+    p = load_problem(PROBLEMS / f"{name}.yaml", [f"simulation.steps={STEPS.get(name, steps)}", *overrides])
+    return p, run_closed_loop(p)
+
+
+def solved_steps(*results):
+    """The steps every loop solved (a failed step applies a clipped input, after which loops part)."""
+    n = min(r.steps for r in results)
+    for r in results:
+        bad = [k for k, i in enumerate(r.infos) if not i.success]
+        n = min([n] + bad)
+    return n
+
+
+def distance(res, ref, n, scale_x, scale_u):
+    return max(np.max(np.abs(res.X[:n + 1] - ref.X[:n + 1]) / scale_x, initial=0.0),
+               np.max(np.abs(res.U[:n] - ref.U[:n]) / scale_u, initial=0.0))
+
+
+@pytest.mark.parametrize("name", NMPC_PROBLEMS)
+def test_auto_closed_loop_equals_ipopt_within_the_tolerance(name):
+    p, auto = loop(name, "controller.solver.name=auto")
+    _, ipopt = loop(name, "controller.solver.name=ipopt")
+    _, exact = loop(name, "controller.solver.name=ipopt", "controller.solver.tol=1e-11")
+    n = solved_steps(auto, ipopt, exact)
+    # a nonconvex NLP may have several local minima: race_car_nominal's step 16 (the obstacle) has the SQP
+    # method, warm started, find one of cost 123.328 where IPOPT finds 123.337. The loops are compared up
+    # to the first such step, where auto's minimum must be the lower one (never a worse point)
+    for k in range(n):
+        ca, ci = auto.infos[k].cost, ipopt.infos[k].cost
+        if abs(ca - ci) > 1e-6 * max(abs(ci), 1.0):
+            assert ca < ci, (name, k, ca, ci)
+            n = k
+            break
+    assert n >= 7, (name, n)
+    X, U = np.vstack([auto.X, ipopt.X, exact.X]), np.vstack([auto.U, ipopt.U, exact.U])
+    # a variable's range along the loops (at least 1e-3 of its size and 1e-3 in its units: bike_setpoint's
+    # steering stays at 1e-14, where any two solvers differ by more than that)
+    scale_x, scale_u = (np.maximum.reduce([np.ptp(M, axis=0), 1e-3 * np.max(np.abs(M), axis=0),
+                                           np.full(M.shape[1], 1e-3)]) for M in (X, U))
+    d_auto, d_ipopt = distance(auto, exact, n, scale_x, scale_u), distance(ipopt, exact, n, scale_x, scale_u)
+    assert d_auto <= 10 * d_ipopt + 1e-6, (name, d_auto, d_ipopt)
+    assert all(i.mode for i in auto.infos)
+
+
+def test_auto_picks_the_modes_it_says(monkeypatch):
+    monkeypatch.delenv("HILO_COMPILE")
+    modes = {name: loop(name, steps=3)[1].infos[-1].mode for name in
+             ("bike_setpoint", "min_time_double_integrator", "cstr_robust")}
+    assert modes["bike_setpoint"].startswith("sqpmethod uncompiled (multiple shooting; not compiled: a run of 3")
+    assert modes["min_time_double_integrator"].startswith("ipopt (free_dt")
+    assert modes["cstr_robust"].startswith("ipopt (") and "variables" in modes["cstr_robust"]
+
+
+def run_cli(tmp_path, name, *sets, out="out"):
+    args = ["run", str(PROBLEMS / f"{name}.yaml"), "--out", str(tmp_path / out), "--no-plots"]
+    for s in sets:
+        args += ["--set", s]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    return json.loads((tmp_path / out / "summary.json").read_text()), r.output
+
+
+def test_a_failed_fast_step_is_solved_by_ipopt_from_the_same_start_and_counted(tmp_path, monkeypatch):
+    monkeypatch.setattr(solver_auto, "FAST_MAX_ITER", 1)  # one SQP iteration cannot solve the cold first step
+    summ, out = run_cli(tmp_path, "bike_trajectory", "simulation.steps=6")
+    assert summ["fallbacks"] >= 1 and 0 in summ["fallback_steps"]
+    assert summ["fallbacks"] == len(summ["fallback_steps"]) == sum("IPOPT, after a failed step" in s["status"]
+                                                                     for s in summ["steps"])
+    assert summ["success"] and summ["solver_mode"].startswith("sqpmethod uncompiled (multiple shooting")
+    assert "fallback" in out and "sqpmethod uncompiled" in out  # the terminal summary line says both
+    # IPOPT solved step 0 from the cold start, which the pinned IPOPT loop starts from too: the same input
+    pinned, _ = run_cli(tmp_path, "bike_trajectory", "simulation.steps=1", "controller.solver.name=ipopt",
+                        out="ipopt")
+    assert abs(summ["steps"][0]["cost"] - pinned["steps"][0]["cost"]) <= 1e-6 * abs(pinned["steps"][0]["cost"])
+    u_auto, u_ipopt = (table(tmp_path / d / "trajectory.csv") for d in ("out", "ipopt"))
+    for k in ("a", "delta"):
+        assert abs(u_auto[k][0] - u_ipopt[k][0]) <= 1e-6
+    assert pinned.get("fallbacks") == 0 and pinned["solver_mode"] == "ipopt"
+
+
+def test_a_fast_mode_that_keeps_failing_hands_the_loop_to_ipopt(tmp_path, monkeypatch):
+    monkeypatch.setattr(solver_auto, "FAST_MAX_ITER", 1)
+    summ, _ = run_cli(tmp_path, "cartpole_swingup", "simulation.steps=8")
+    assert summ["fallback_steps"][:3] == [0, 1, 2] and summ["fallbacks"] == 3
+    assert summ["solver_mode"].startswith("sqpmethod uncompiled") and ", then ipopt (from step 3" in \
+        summ["solver_mode"]
+
+
+def test_the_bike_set_point_compiles_once_and_runs_faster_than_ipopt(tmp_path, monkeypatch):
+    monkeypatch.delenv("HILO_COMPILE")  # tests/conftest.py's: auto compiles here as it does for a user
+    first, out = run_cli(tmp_path, "bike_setpoint", out="a")  # 100 steps: auto compiles
+    cache = Path(os.environ["HILO_CACHE_DIR"])
+    libs = sorted(cache.rglob("hilo_step.so"))
+    second, _ = run_cli(tmp_path, "bike_setpoint", out="b")
+    assert libs and sorted(cache.rglob("hilo_step.so")) == libs  # the second run compiled nothing
+    assert second["setup_time_s"] < first["setup_time_s"]
+    ipopt, _ = run_cli(tmp_path, "bike_setpoint", "controller.solver.name=ipopt", out="c")
+    for s in (first, second):
+        assert s["solver_mode"] == "sqpmethod compiled (multiple shooting)" and s["fallbacks"] == 0
+        assert abs(s["closed_loop_cost"] - ipopt["closed_loop_cost"]) <= 1e-6 * ipopt["closed_loop_cost"]
+    # measured 5.3x on a loaded 2-core machine (0.68 against 3.6 ms); 3x leaves room for a noisy CI runner
+    assert ipopt["solve_time_s"]["median"] >= 3 * second["solve_time_s"]["median"]
+
+
+def test_without_a_c_compiler_auto_runs_uncompiled_and_says_so(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler-hilo")
+    monkeypatch.delenv("HILO_COMPILE")
+    summ, _ = run_cli(tmp_path, "double_integrator_discrete", "simulation.steps=100")
+    assert summ["success"] and summ["solver_mode"].startswith("sqpmethod uncompiled (multiple shooting; not "
+                                                              "compiled: no C compiler")
+
+
+@pytest.mark.parametrize("setting, words", [("controller.solver.options={max_iter: 3}", "pin name"),
+                                            ("controller.solver.real_time_iteration=true", "auto solves")])
+def test_auto_refuses_what_belongs_to_one_solver(setting, words):
+    with pytest.raises(SpecError, match=words):
+        load_problem(PROBLEMS / "bike_setpoint.yaml", [setting])
