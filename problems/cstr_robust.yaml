@@ -81,6 +81,10 @@ controller:
     parameters: {alpha: [1.0, 1.05, 0.95], beta: [1.0, 1.1, 0.9]}
     combine: all
     robust_horizon: 1
+  # the robust NLP is nearly flat (Q_dot's rate weight is 2.5e-10): at IPOPT's default tol 1e-8 do-mpc's own loop
+  # ends 0.17 K in T_R max from the converged one; at 1e-10 hilo's loop lies within 0.8 % of each state's range and
+  # 0.5 % of each input's of do-mpc's solved to 1e-12 (tests/test_peer_benchmarks.py)
+  solver: {tol: 1.0e-10}
 
 simulation:
   steps: 50

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hilo_cli.control.nmpc import NMPC
-from tests.helpers import problem_from_text
+from tests.helpers import PROBLEMS, problem_from_text
 
 N = 6
 A = np.array([[1.0, 0.1], [-0.2, 0.9]])
@@ -122,3 +122,30 @@ def test_worst_margin_is_reported_per_step():
     assert x2.shape == (3, N)
     assert info.extra["worst_margin"] == pytest.approx(np.min(x2 + 0.6), abs=1e-9)
     assert -1e-8 <= info.extra["worst_margin"] < 0.05  # the bound is active in some scenario
+
+
+def test_every_scenario_of_the_robust_cstr_keeps_within_its_reported_slack():
+    """T_R <= 140 is soft: in each scenario and stage the predicted T_R exceeds 140 by at most that node's
+    slack (the slack the step reports as max_slack is the largest of them)."""
+    from hilo_cli.loop.problem import load_problem
+
+    p = load_problem(PROBLEMS / "cstr_robust.yaml", ["controller.solver.name=ipopt"])
+    mpc = NMPC.from_problem(p)
+    x = p.model.x0.copy()
+    x[2] = 145.0  # too hot to get below 140 at once: the slacks are used
+    _, info = mpc.solve(x)
+    assert info.success
+    tr, w = mpc.tr, mpc.last_solution
+    slack = {(k, name.split(".")[1] if "." in name else "0"): w[i] for i, (k, name, j) in enumerate(tr.w.labels)
+             if name.startswith("spath")}
+    leaves = tr.leaf_states(w, tr.parameters(x, p.model.p_values, 0.0, mpc._u_prev0))
+    worst = 0.0
+    for leaf, X in zip(tr.leaves, leaves):
+        T = np.array(X)[2]
+        for k in range(1, tr.N + 1):
+            excess = T[k] - 140.0
+            assert excess <= slack[(k, str(leaf.nodes[k]))] + 1e-6
+            worst = max(worst, excess)
+    assert info.extra["max_slack"] == pytest.approx(max(slack.values()), abs=1e-9)
+    assert info.extra["max_slack"] > 1.0 and worst == pytest.approx(info.extra["max_slack"], abs=1e-6)
+    assert info.extra["worst_margin"] == pytest.approx(-info.extra["max_slack"], abs=1e-6)

@@ -69,6 +69,8 @@ def test_cstr_robust_keeps_clear_of_the_limit_as_dompc():
     assert res.success and res.steps == 50
     X, U = recorded("cstr_dompc_robust_tol12.csv", CSTR_STATES, CSTR_INPUTS)
     dX = np.abs(res.X - X).max(axis=0)
+    # the measure: states within 1 % of their range along do-mpc's loop, inputs within 5 %
+    assert np.all(dX / np.ptp(X, axis=0) < 0.01) and np.all(np.abs(res.U - U).max(axis=0) / np.ptp(U, axis=0) < 0.05)
     assert dX[0] < 5e-5 and dX[1] < 5e-5
     assert res.X[:, 2].max() == pytest.approx(X[:, 2].max(), abs=0.02)
     assert res.X[:, 2].max() < 136.5
