@@ -28,18 +28,23 @@ def _block(problem, which: str):
     return getattr(obj, which)
 
 
-def _constraint_row(problem, kind: str, j: int) -> tuple[str, str] | None:
-    """(what, spec path) of row j of a constraint block as the transcription added it (hard rows; the soft
-    ones with their '_lo'/'_hi' rows)."""
-    soft_side = kind.endswith(("_lo", "_hi"))
-    base = kind[:-3] if soft_side else kind
+def _lookup(problem, base: str):
+    """(spec section, constraint block, the block's rows of that kind) of a transcription kind, or None."""
     if base not in BLOCKS:
         return None
     which, section, mask_of = BLOCKS[base]
     c = _block(problem, which)
-    if c is None:
+    return None if c is None else (section, c, mask_of(c))
+
+
+def _constraint_row(problem, kind: str, j: int) -> tuple[str, str] | None:
+    """(what, spec path) of row j of a constraint block as the transcription added it (hard rows; the soft
+    ones with their '_lo'/'_hi' rows)."""
+    soft_side = kind.endswith(("_lo", "_hi"))
+    found = _lookup(problem, kind[:-3] if soft_side else kind)
+    if found is None:
         return None
-    mask = mask_of(c)
+    section, c, mask = found
     if not soft_side:
         rows = np.flatnonzero(mask & ~c.soft)
     else:
@@ -76,14 +81,11 @@ def _variable_bound(problem, name: str, j: int, upper: bool) -> tuple[str, str] 
 
 def _soft_max(problem, kind: str, j: int) -> tuple[str, str] | None:
     """A soft constraint's slack variable ('s' + its block kind) beyond its soft.max."""
-    base = kind[1:]
-    if base not in BLOCKS:
+    found = _lookup(problem, kind[1:])
+    if found is None:
         return None
-    which, section, mask_of = BLOCKS[base]
-    c = _block(problem, which)
-    if c is None:
-        return None
-    soft = np.flatnonzero(mask_of(c) & c.soft)
+    section, c, mask = found
+    soft = np.flatnonzero(mask & c.soft)
     if j >= len(soft):
         return None
     r = int(soft[j])
