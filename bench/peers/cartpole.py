@@ -25,6 +25,9 @@ import casadi as ca
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from tools import rockit_solver  # noqa: E402
+
+from problems import rk4  # noqa: E402
 
 DT, N, STEPS = 0.05, 50, 80
 M, MP, L, G = 1.0, 0.2, 0.5, 9.81
@@ -57,12 +60,7 @@ def terminal_cost(x):
 
 
 def rk4_step() -> ca.Function:
-    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 1)
-    k1 = rhs(x, u)
-    k2 = rhs(x + DT / 2 * k1, u)
-    k3 = rhs(x + DT / 2 * k2, u)
-    k4 = rhs(x + DT * k3, u)
-    return ca.Function("rk4", [x, u], [x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return rk4(rhs, 4, 1, DT)
 
 
 class Plant:
@@ -143,11 +141,7 @@ class Rockit:
         ocp.subject_to(ocp.at_t0(x) == X0p)
         ocp.subject_to(-F_MAX <= (u <= F_MAX))
         ocp.subject_to(-P_MAX <= (x[0] <= P_MAX), include_first=False)
-        if solver == "fatrop":
-            ocp.solver("fatrop", {"structure_detection": "auto", "expand": True, "print_time": False,
-                                  "fatrop": {"print_level": 0}})
-        else:
-            ocp.solver("ipopt", {"expand": True, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}})
+        rockit_solver(ocp, solver)
         ocp.method(MultipleShooting(N=N, M=1, intg="rk"))
         xs = ocp.sample(x, grid="control")[1]
         us = ocp.sample(u, grid="control-")[1]

@@ -93,7 +93,8 @@ def cartpole_loop(tool) -> dict:
 HILO_MODES = {  # name -> overrides (the spec's own settings otherwise: solver auto, the default)
     "hilo auto (default)": [],
     "hilo ipopt": ["controller.solver.name=ipopt"],
-    "hilo sqp exact Hessian": ["controller.solver.name=sqpmethod", "controller.solver.options={convexify_strategy: none}"],
+    "hilo sqp exact Hessian": ["controller.solver.name=sqpmethod",
+                               "controller.solver.options={convexify_strategy: none}"],
     "hilo fatrop": ["controller.solver.name=fatrop"],
 }
 

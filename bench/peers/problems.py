@@ -60,13 +60,18 @@ PATH = Problem("bike_path_following", 0.05, 20, 200, np.array([16.0, 30.0, 0.0, 
                overrides=["controller.path.end=6.283185307179586", "simulation.steps=200"])
 
 
-def rk4_step(dt: float) -> ca.Function:
-    x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
-    k1 = bike_rhs(x, u)
-    k2 = bike_rhs(x + dt / 2 * k1, u)
-    k3 = bike_rhs(x + dt / 2 * k2, u)
-    k4 = bike_rhs(x + dt * k3, u)
+def rk4(rhs, nx: int, nu: int, dt: float) -> ca.Function:
+    """One classical Runge-Kutta step of x' = rhs(x, u) over dt, as a CasADi function (x, u) -> x+."""
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    k1 = rhs(x, u)
+    k2 = rhs(x + dt / 2 * k1, u)
+    k3 = rhs(x + dt / 2 * k2, u)
+    k4 = rhs(x + dt * k3, u)
     return ca.Function("rk4", [x, u], [x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+def rk4_step(dt: float) -> ca.Function:
+    return rk4(bike_rhs, 4, 2, dt)
 
 
 class Plant:

@@ -151,6 +151,15 @@ class DoMpcTool:
         return bool(self.mpc.solver_stats.get("success", False))
 
 
+def rockit_solver(ocp, solver: str) -> None:
+    """The NLP solver of a rockit OCP, quiet: fatrop with its structure detection, or IPOPT."""
+    if solver == "fatrop":
+        ocp.solver("fatrop", {"structure_detection": "auto", "expand": True, "print_time": False,
+                              "fatrop": {"print_level": 0}})
+    else:
+        ocp.solver("ipopt", {"expand": True, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}})
+
+
 class RockitTool:
     def __init__(self, prob: Problem, solver: str):
         from rockit import MultipleShooting, Ocp
@@ -177,11 +186,7 @@ class RockitTool:
             ocp.subject_to(ocp.at_t0(x) == X0)
         ocp.subject_to(prob.u_lb[0] <= (u[0] <= prob.u_ub[0]))
         ocp.subject_to(prob.u_lb[1] <= (u[1] <= prob.u_ub[1]))
-        if solver == "fatrop":
-            ocp.solver("fatrop", {"structure_detection": "auto", "expand": True, "print_time": False,
-                                  "fatrop": {"print_level": 0}})
-        else:
-            ocp.solver("ipopt", {"expand": True, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes"}})
+        rockit_solver(ocp, solver)
         ocp.method(MultipleShooting(N=N, M=1, intg="rk"))
         xs = ocp.sample(ca.vertcat(x, theta) if pathf else x, grid="control")[1]
         us = ocp.sample(ca.vertcat(u, upf) if pathf else u, grid="control-")[1]
