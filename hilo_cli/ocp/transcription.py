@@ -58,6 +58,7 @@ class Transcription:
         self._sx, self._su, self._sz = m.scales("x"), m.scales("u"), m.scales("z")
         self.scaled = bool(np.any(self._sx != 1) or np.any(self._su != 1) or np.any(self._sz != 1))
         self._symbols: dict = {}  # id of a physical expression -> the NLP's (scaled) symbol behind it
+        self._combo_params: dict = {}  # a tree combination -> its parameter vector
         # single shooting: the states are expressions of x_0 and the inputs, not variables
         self.single = ctrl.transcription == "single_shooting"
         self.fix_x0 = fix_x0 or self.single
@@ -67,6 +68,8 @@ class Transcription:
             for k, node in enumerate(leaf.nodes):
                 self._prob[k, node] = self._prob.get((k, node), 0.0) + leaf.weight
         self._X, self._Z, self._U = {}, {}, {}  # (stage, node) -> physical expression
+        if self.colloc:  # the collocation values' scales, the same in every interval
+            self._v_scale = self._scales_of([(0, "v", j) for j in range(self.collocation.nv)])
         self._seen: set = set()
         self.w, self.g = Layout(), Layout()
         self._galg = ca.Function("galg", [m.t, m.x, m.z, m.u, m.p], [m.g])
@@ -147,8 +150,11 @@ class Transcription:
         """The parameter vector of a combination of the tree (-1: the nominal parameters)."""
         if combo < 0:
             return self._pp
-        values = dict(zip(self.tree.index.tolist(), self.tree.values[combo]))
-        return ca.vertcat(*[ca.MX(values[i]) if i in values else self._pp[i] for i in range(self.model.np_)])
+        if combo not in self._combo_params:
+            values = dict(zip(self.tree.index.tolist(), self.tree.values[combo]))
+            self._combo_params[combo] = ca.vertcat(*[ca.MX(values[i]) if i in values else self._pp[i]
+                                                     for i in range(self.model.np_)])
+        return self._combo_params[combo]
 
     def _node(self, kind: str, k: int, node: int, n: int, scale):
         """The variables of a node, made on first use (x_0 may be the parameter itself)."""
@@ -196,8 +202,7 @@ class Transcription:
                     self.u_idx.append(idx)
         V = None
         if self.colloc and new_child:
-            vs = self._scales_of([(k, "v", j) for j in range(self.collocation.nv)])
-            V = self._var(f"v_{k}" + (f"_{child}" if child else ""), vs)
+            V = self._var(f"v_{k}" + (f"_{child}" if child else ""), self._v_scale)
             w.add(self._symbol(V), k, "v" + ctag, -np.inf, np.inf)
         if self.free_dt is not None:
             dtk = ca.MX.sym(f"dt_{k}")

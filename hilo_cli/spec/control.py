@@ -8,7 +8,7 @@ from pydantic import BeforeValidator, Field, ValidationInfo, WithJsonSchema, fie
 from pydantic_core import PydanticCustomError
 
 from hilo_cli.spec.base import MATRIX_SCHEMA, DataField, Matrix, Name, Strict, check_expr_or_number, check_matrix
-from hilo_cli.spec.solver_options import NLP_SOLVERS, QP_SOLVERS, option_problem
+from hilo_cli.spec.solver_options import NLP_SOLVERS, QP_SOLVERS, REFUSED, option_problem
 from hilo_cli.spec.terms import RATE_BOUNDS_DOC, RATE_COST_DOC, Constraints, CostTerm, RateBound, RateTerm, Scenarios
 
 
@@ -62,9 +62,9 @@ class Solver(Strict):
         name = info.data.get("name")
         if name == "auto" and v:
             for key, value in v.items():  # an option no spec may set is refused for what it is
-                problem = option_problem("ipopt", key, value, NLP_SOLVERS)
-                if problem is not None and problem.endswith("which a spec may not do"):
-                    raise PydanticCustomError("solver_option", "{message}", {"message": problem, "option": key})
+                if key.split(".", 1)[-1] in REFUSED:
+                    raise PydanticCustomError("solver_option", "{message}", {
+                        "message": option_problem("ipopt", key, value, NLP_SOLVERS), "option": key})
             raise PydanticCustomError("solver_option", "{message}", {"option": next(iter(v)), "message": (
                 "options are for the solver they name, and auto runs more than one: pin name: ipopt or "
                 "sqpmethod to set them")})
