@@ -80,10 +80,14 @@ def test_auto_closed_loop_equals_ipopt_within_the_tolerance(name):
 def test_auto_picks_the_modes_it_says(monkeypatch):
     monkeypatch.delenv("HILO_COMPILE")
     modes = {name: loop(name, steps=3)[1].infos[-1].mode for name in
-             ("bike_setpoint", "min_time_double_integrator", "cstr_robust")}
+             ("bike_setpoint", "min_time_double_integrator", "cstr_robust", "double_integrator_discrete",
+              "soft_constraint_double_integrator")}
     assert modes["bike_setpoint"].startswith("sqpmethod uncompiled (multiple shooting; not compiled: a run of 3")
     assert modes["min_time_double_integrator"].startswith("ipopt (free_dt")
     assert modes["cstr_robust"].startswith("ipopt (") and "variables" in modes["cstr_robust"]
+    # NLPs that are QPs (control/nlp_qp.py): the generated C solver, DAQP where slacks are free variables
+    assert modes["double_integrator_discrete"].startswith("QP (generated C (dual active set, double); the NLP")
+    assert modes["soft_constraint_double_integrator"].startswith("QP (condensed QP, daqp;")
 
 
 def run_cli(tmp_path, name, *sets, out="out"):
@@ -140,9 +144,12 @@ def test_the_bike_set_point_compiles_once_and_runs_faster_than_ipopt(tmp_path, m
 def test_without_a_c_compiler_auto_runs_uncompiled_and_says_so(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler-hilo")
     monkeypatch.delenv("HILO_COMPILE")
-    summ, _ = run_cli(tmp_path, "double_integrator_discrete", "simulation.steps=100")
+    summ, _ = run_cli(tmp_path, "bike_setpoint", "simulation.steps=100")
     assert summ["success"] and summ["solver_mode"].startswith("sqpmethod uncompiled (multiple shooting; not "
                                                               "compiled: no C compiler")
+    # an NLP that is a QP (control/nlp_qp.py) goes to DAQP on the condensed QP instead of the generated C
+    summ, _ = run_cli(tmp_path, "double_integrator_discrete", "simulation.steps=100", out="qp")
+    assert summ["success"] and summ["solver_mode"].startswith("QP (condensed QP, daqp;")
 
 
 @pytest.mark.parametrize("setting, words", [("controller.solver.options={max_iter: 3}", "pin name"),

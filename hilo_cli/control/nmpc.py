@@ -11,7 +11,8 @@ import numpy as np
 from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo, solver_message
 from hilo_cli.control.compiled_nmpc import compile_step, kkt_residuals
 from hilo_cli.control.nlp_options import solver_options
-from hilo_cli.control.solver_auto import DEMOTE_FAILURES, DEMOTE_WINDOW, Demotion, ipopt_alone, ipopt_twin
+from hilo_cli.control.nlp_qp import qp_route
+from hilo_cli.control.solver_auto import DEMOTE_FAILURES, DEMOTE_WINDOW, Demotion, Plan, ipopt_alone, ipopt_twin
 from hilo_cli.control.solver_auto import plan as auto_plan
 from hilo_cli.errors import SpecError, ToolchainError
 from hilo_cli.lang.functions import FunctionTable
@@ -43,8 +44,11 @@ class NMPC(ControllerKind):
         auto = ctrl.solver.name == "auto"
         sqp = ctrl.solver.name == "sqpmethod" or (auto and not ipopt_alone(ctrl))
         self.tr = tr = Transcription(model, objective, ctrl, fix_x0=sqp)
-        # solver auto: the mode of control/solver_auto.py (None when the spec pins a solver)
-        self.plan = plan = auto_plan(ctrl, model, steps, len(tr.w.labels)) if auto else None
+        # solver auto on an NLP that is a QP: its condensed QP (control/nlp_qp.py), else the mode of
+        # control/solver_auto.py (None when the spec pins a solver)
+        self.qp = qp_route(ctrl, model, tr, model.p_values)[0] if auto and sqp and compile_step_function else None
+        self.plan = plan = Plan("qp", False, "", 0, "multiple shooting", self.qp.label) if self.qp else \
+            auto_plan(ctrl, model, steps, len(tr.w.labels)) if auto else None
         if plan is not None and plan.name == "ipopt" and sqp:  # too large for qrqp: IPOPT's own NLP
             self.tr = tr = Transcription(model, objective, ctrl)
         self.warm_start = ctrl.warm_start
@@ -52,11 +56,13 @@ class NMPC(ControllerKind):
         if self.plant_nx < model.nx and not ctrl.solver.real_time_iteration:
             # path following: the path variable's guess is not shifted (ocp/path_following.py says why)
             self._w_shift = hold_path_variable(tr.w.labels, self._w_shift, self.plant_nx)
-        name, cold = solver_options(ctrl, tr, warm=False, plan=plan)
-        _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start, plan=plan)
-        self.solver_name = name
-        self.cold_solver = ca.nlpsol("nmpc", name, tr.nlp, cold)
-        self.solver = self.cold_solver if warm == cold else ca.nlpsol("nmpc_warm", name, tr.nlp, warm)
+        self.solver_name = name = "qp" if self.qp else solver_options(ctrl, tr, False, plan)[0]
+        self.cold_solver = self.solver = None  # the QP route needs no NLP solver of its own
+        if not self.qp:
+            _, cold = solver_options(ctrl, tr, warm=False, plan=plan)
+            _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start, plan=plan)
+            self.cold_solver = ca.nlpsol("nmpc", name, tr.nlp, cold)
+            self.solver = self.cold_solver if warm == cold else ca.nlpsol("nmpc_warm", name, tr.nlp, warm)
         self._compiled = None
         self._kkt = kkt_residuals(tr) if name == "sqpmethod" else None
         if (plan.compile if plan else ctrl.solver.compile) and compile_step_function:
@@ -86,6 +92,8 @@ class NMPC(ControllerKind):
         self.last_solution = None
         self.internal = self.model.x0[self.plant_nx:].copy()  # the path variable's current value
         self.u_prev = self.model.u_before.copy()  # the input applied last, where rate terms start
+        if self.qp is not None:
+            self.qp.reset()
 
     @classmethod
     def prepare(cls, spec, smap: SourceMap, model: DynamicModel, files: DataFiles, functions: FunctionTable):
@@ -248,6 +256,10 @@ class NMPC(ControllerKind):
             status = "Real_Time_Iteration" if ok else status
         return w, lw, lg, f, ok, status, iters
 
+    def _solve_qp(self, xc: np.ndarray, t: float, z0: np.ndarray):
+        w, f, ok, status, iters = self.qp.solve(xc, self.u_prev)
+        return w, np.zeros(len(w)), np.zeros(len(self.tr.g.labels)), f, ok, status, iters
+
     def _solve_fallback(self, xc: np.ndarray, t: float, z0: np.ndarray, why: str):
         tr, m = self.tr, self.model
         p = tr.parameters(xc, m.p_values, t, self.u_prev)
@@ -275,7 +287,8 @@ class NMPC(ControllerKind):
         xc = np.concatenate([x, self.internal]) if len(self.internal) else np.asarray(x, dtype=float)
         self._x0, self._t0, self._u_prev0 = xc, t, self.u_prev
         start = time.perf_counter()
-        run = self._solve_compiled if self._compiled is not None else self._solve_nlp
+        run = self._solve_qp if self.qp is not None else \
+            self._solve_compiled if self._compiled is not None else self._solve_nlp
         w, lw, lg, f, ok, status, iters = run(xc, t, z0)
         mode, fell_back = self.mode, not ok and self._fallback is not None
         if fell_back:
@@ -311,7 +324,7 @@ class NMPC(ControllerKind):
             self.prev = tuple(np.array(b) for b in self._compiled.res[:3])
         self.cold_solver = ca.nlpsol("nmpc", "ipopt", tr.nlp, cold)
         self.solver = ca.nlpsol("nmpc_warm", "ipopt", tr.nlp, warm)
-        self._compiled = self._fallback = self._fallback_cold = self._kkt = None
+        self._compiled = self._fallback = self._fallback_cold = self._kkt = self.qp = None
         self.mode = f"ipopt (from step {self._demotion.at_step}: the SQP method failed {DEMOTE_FAILURES} of " \
                     f"{DEMOTE_WINDOW} steps)"
 

@@ -44,6 +44,8 @@ class Plan:
     def label(self) -> str:
         if self.name == "ipopt":
             return "ipopt" + (f" ({self.note})" if self.note else "")
+        if self.name == "qp":  # control/nlp_qp.py: the note is the route's own label
+            return self.note
         how = "compiled" if self.compile else "uncompiled"
         return f"sqpmethod {how} ({self.shooting}" + (f"; {self.note}" if self.note else "") + ")"
 
