@@ -106,10 +106,6 @@ def extract(tr, p_values: np.ndarray, rate: bool):  # long: the QP's data, then 
 
 def condense_nlp(tr, p_values: np.ndarray, rate: bool):  # long: the elimination, the cost, then the rows
     """A LinearQuadratic of the transcription ``tr``, or the reason it has none."""
-    got = extract(tr, p_values, rate)
-    if isinstance(got, str):
-        return got
-    H, C, c0, J, Gth, g00 = got
     labels = tr.w.labels
     free = np.array([free_variable(lab) for lab in labels])
     eq = np.asarray(tr.lbg == tr.ubg)
@@ -118,6 +114,10 @@ def condense_nlp(tr, p_values: np.ndarray, rate: bool):  # long: the elimination
         return f"{int(eq.sum())} equality rows for {len(dep)} dependent variables"
     if len(dep) * max(len(ind), 1) > MAX_CONDENSED_ENTRIES:
         return f"{len(dep)} x {len(ind)} entries to condense, over {MAX_CONDENSED_ENTRIES:,}"
+    got = extract(tr, p_values, rate)
+    if isinstance(got, str):
+        return got
+    H, C, c0, J, Gth, g00 = got
     Je = J[np.flatnonzero(eq)]
     ED, EI = Je[:, dep].tocsc(), Je[:, ind].toarray()
     try:
