@@ -19,8 +19,21 @@ BIG = 1e20  # infinite bounds in the residual computation
 FLAGS = ("-O3", "-march=native")
 
 
+def _complementarity(lam, v, lb, ub):
+    """max_i of lam_i+ (ub_i - v_i) + lam_i- (v_i - lb_i): zero when each multiplier sits on an active side of
+    its own sign (CasADi: lam > 0 at an upper bound, lam < 0 at a lower one); a multiplier on an infinite side
+    or on an inactive one makes it large."""
+    if v.shape[0] == 0:
+        return ca.MX(0)
+    lb, ub = ca.DM(np.asarray(lb, float).reshape(-1, 1)), ca.DM(np.asarray(ub, float).reshape(-1, 1))
+    return ca.mmax(ca.vertcat(ca.fmax(lam, 0) * (ub - v) + ca.fmax(-lam, 0) * (v - lb), 0))
+
+
 def kkt_residuals(tr: Transcription) -> ca.Function:
-    """(w, p, lam_x, lam_g) -> (stationarity, constraint violation, bound violation), all in the inf-norm."""
+    """(w, p, lam_x, lam_g) -> (stationarity, constraint violation, bound violation, complementarity), all in
+    the inf-norm. Without the last, a point with a multiplier of the wrong sign passed as converged: the compiled
+    SQP on the 64-state chain at N 40 reported success at every step with a closed-loop cost of 3120 where the
+    (convex) problem's optimum gives 1240."""
     nlp = tr.nlp
     x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
     lam_x, lam_g = ca.MX.sym("lam_x", x.shape[0]), ca.MX.sym("lam_g", g.shape[0])
@@ -29,16 +42,20 @@ def kkt_residuals(tr: Transcription) -> ca.Function:
     lbw, ubw = np.clip(tr.lbw, -BIG, BIG), np.clip(tr.ubw, -BIG, BIG)
     viol_g = ca.vertcat(lbg - g, g - ubg, 0)
     viol_x = ca.vertcat(lbw - x, x - ubw, 0)
-    return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x)])
+    eq = np.asarray(tr.lbg == tr.ubg)  # an equality's multiplier has either sign
+    ineq = np.flatnonzero(~eq).tolist()
+    comp = ca.fmax(_complementarity(lam_x, x, lbw, ubw),
+                   _complementarity(lam_g[ineq], g[ineq], lbg[ineq], ubg[ineq]) if ineq else ca.MX(0))
+    return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x), comp])
 
 
 def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: bool = False):
     nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
     w0, lw0, lg0, P = (ca.MX.sym(n, k) for n, k in (("w0", nw), ("lw0", nw), ("lg0", ng), ("p", npar)))
     sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=P, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
-    du, pr, prx = kkt_residuals(tr)(sol["x"], P, sol["lam_x"], sol["lam_g"])
+    du, pr, prx, comp = kkt_residuals(tr)(sol["x"], P, sol["lam_x"], sol["lam_g"])
     step = ca.Function("hilo_step", [w0, lw0, lg0, P], [sol["x"], sol["lam_x"], sol["lam_g"], sol["f"], du, pr,
-                                                         prx])
+                                                         prx, comp])
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("hilo_step.c", {"with_header": False})
         cg.add(step)
@@ -46,7 +63,7 @@ def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: 
         source = Path(tmp, "hilo_step.c").read_text()
     lib = compile_library({"hilo_step.c": source}, "hilo_step.c", "hilo_step.so", FLAGS)
     fn = ca.external("hilo_step", str(lib))
-    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1, 1), max(100 * tol, 1e-6), real_time)
+    return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1, 1, 1), max(100 * tol, 1e-6), real_time)
 
 
 class BufferedStep:
@@ -67,9 +84,10 @@ class BufferedStep:
         """Call with the inputs already in ``args``; the results are views of ``res`` (valid until the next
         call)."""
         self.trigger()
-        w, lw, lg, f, du, pr, prx = self.res
+        w, lw, lg, f, du, pr, prx, comp = self.res
         # a converged step meets the KKT conditions; a real-time iteration (not converged by design) must
         # at least respect the bounds, which its QP keeps when it is solved
-        ok = bool(prx[0] <= self.accept and (self.real_time or (du[0] <= self.accept and pr[0] <= self.accept))
+        ok = bool(prx[0] <= self.accept and (self.real_time or (du[0] <= self.accept and pr[0] <= self.accept
+                                                                and comp[0] <= self.accept))
                   and np.isfinite(f[0]))
         return w, lw, lg, float(f[0]), ok, (1 if self.real_time else -1)

@@ -247,8 +247,8 @@ class NMPC(ControllerKind):
         if not ok and self._kkt is not None and status in ("Search_Direction_Becomes_Too_Small",
                                                            "no status from the solver"):
             # the SQP stalls on a tiny step; judge the point by the KKT conditions themselves
-            du, pr, prx = (float(v) for v in self._kkt(w, p, lw, lg))
-            if max(du, pr, prx) <= max(100 * self.ctrl.solver.tol, 1e-6):
+            du, pr, prx, comp = (float(v) for v in self._kkt(w, p, lw, lg))
+            if max(du, pr, prx, comp) <= max(100 * self.ctrl.solver.tol, 1e-6):
                 ok, status = True, "Solve_Succeeded (KKT check)"
         if self.ctrl.solver.real_time_iteration:
             inside = bool(np.all(w >= tr.lbw - 1e-6) and np.all(w <= tr.ubw + 1e-6))
