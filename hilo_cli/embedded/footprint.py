@@ -17,9 +17,10 @@ import numpy as np
 
 from hilo_cli.embedded.c_project import ram_estimate
 
-# the code itself (text less the constant data) at -O2 on the M4F, measured on the lateral car: 7,976 bytes of
-# text of which 3,796 data (dual active set), 4,808 of which 4,016 data (fgm); bench/embedded_scaling.py
-CODE_BYTES = {1: 4_200, 0: 800}  # by the context's method_code: 1 dual active set, 0 fgm
+# the code itself (text less the constant data) at -O2 on the M4F, measured on the lateral car: 9,416 bytes of
+# text of which 3,796 data (dual active set, since its columns are kept by column and reused: 7,972 before),
+# 4,808 of which 4,016 data (fgm); bench/embedded_scaling.py
+CODE_BYTES = {1: 5_600, 0: 800}  # by the context's method_code: 1 dual active set, 0 fgm
 
 
 @dataclass(frozen=True)
