@@ -101,10 +101,11 @@ def _route(masses, horizon, extra=""):
 def test_the_route_by_size(compiling, monkeypatch):
     # 8 states, N 20: Gram triangle of (20 (2 + 4))^2 / 2 entries: generated
     assert _route(4, 20).kind == "generated"
-    # 64 states, N 20: 461,280 entries, compiles in seconds once: generated; N 80: 7.4 M entries, N n_u 1,280
-    assert _route(32, 20).kind == "generated"
-    big = _route(32, 80)
-    assert (big.kind, big.solver) == ("sparse", "hpipm") and "7,374,720 entries" in big.note
+    # 64 states, N 20: 461,280 entries, compiles in seconds once: generated; N 80: 7.4 M entries (a minute's
+    # compile, once): generated; N 100: 11.5 M entries, N n_u 1,600: sparse
+    assert _route(32, 20).kind == _route(32, 80).kind == "generated"
+    big = _route(32, 100)
+    assert (big.kind, big.solver) == ("sparse", "hpipm") and "11,522,400 entries" in big.note
     # 64 states, N 40 without a compiler: N n_u 640 > 400: sparse; N 20 (320): condensed
     monkeypatch.setenv("CC", "/nonexistent/cc")
     assert (_route(32, 40).kind, _route(32, 20).kind) == ("sparse", "condensed")
@@ -113,7 +114,7 @@ def test_the_route_by_size(compiling, monkeypatch):
     # rate terms: HPIPM takes none, so the sparse QP goes to DAQP (small) or OSQP
     rate = "\n  rate_cost: [{var: F1, weight: 1}]"
     assert _route(4, 20, rate).kind == "generated"
-    assert (_route(32, 80, rate).kind, _route(32, 80, rate).solver) == ("sparse", "osqp")
+    assert (_route(32, 100, rate).kind, _route(32, 100, rate).solver) == ("sparse", "osqp")
     soft = "\n  rate_bounds: [{var: F1, max: 0.1, soft: true}]"
     assert (_route(4, 20, soft).kind, _route(4, 20, soft).solver) == ("sparse", "daqp")
     weightless = "\n  rate_bounds: [{var: F1, max: 0.1, soft: {weight: 0, linear_weight: 10}}]"
@@ -174,13 +175,13 @@ def test_codegen_reports_its_footprint_and_refuses_what_does_not_fit(tmp_path):
     assert r.exit_code == 2 and r.output.startswith(f"error: {spec}:{line}:12: controller.horizon: the generated "
                                                     "solver does not fit the target board: RAM 108.8 kB > 64 kB "
                                                     "(hint: "), r.output
-    assert "estimated flash 132.2 kB, RAM 108.8 kB" in r.output and "codegen.method: fgm" in r.output
+    assert "estimated flash 133.6 kB, RAM 108.8 kB" in r.output and "codegen.method: fgm" in r.output
     assert not (tmp_path / "big").exists()
     # a board named larger: written, with its estimate on the terminal and in footprint.json
     spec.write_text(chain_spec(8, 20).replace("simulation:", "codegen:\n  target: {flash_kb: 512, ram_kb: 128}\n"
                                               "simulation:"))
     r = CliRunner().invoke(app, ["codegen", str(spec), "--out", str(tmp_path / "ok")])
-    assert r.exit_code == 0 and "estimated flash 132.2 kB (of 512), RAM 108.8 kB (of 128)" in r.output, r.output
+    assert r.exit_code == 0 and "estimated flash 133.6 kB (of 512), RAM 108.8 kB (of 128)" in r.output, r.output
     fp = json.loads((tmp_path / "ok" / "footprint.json").read_text())
     assert (fp["nx"], fp["nu"], fp["N"], fp["rows"], fp["fits"]) == (16, 4, 20, 160, True)
     # the Gram triangle of nr = N n_u + rows = 240: 28,920 numbers, the gains K (240 x 16), periodic bounds

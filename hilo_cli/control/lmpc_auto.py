@@ -29,8 +29,9 @@ from hilo_cli.control.lmpc import MAX_QP_VARIABLES, LinearMPC, linear_mpc_data
 from hilo_cli.embedded.codegen import Settings
 
 # the Gram triangle's entries: the first compile took 1.5 s at 115,440 (64-state chain, N 10), 4.6 s at 461,280
-# (N 20), 16 s at 1,844,160 (N 40; then cached), and its solves 0.06, 0.12 and 0.38 ms against HPIPM's 22, 43, 87
-GENERATED_MAX_GRAM = 2_000_000
+# (N 20), 16 s at 1,844,160 (N 40), ~50 s at 7,374,720 (N 80: 181 MB of C, gcc at 2.9 GB; then cached), and its
+# warm solves 0.065, 0.083, 0.11 and 0.25 ms against HPIPM's 20, 43, 85 and 167: a minute once beats 0.17 s a step
+GENERATED_MAX_GRAM = 8_000_000
 # N n_u: on the 64-state chain the condensed DAQP took 26-40 ms at 320 (HPIPM 42 ms), 271 ms at 640 (HPIPM 87)
 CONDENSED_MAX_INPUTS = 400
 SPARSE_QP_MAX = 1_000  # DAQP on the sparse QP (rate terms only): lmpc.MAX_QP_VARIABLES["daqp"]

@@ -26,6 +26,8 @@ HEADER_TEMPLATE = {"ann": "hilo_ann.h.j2"}  # the others: hilo_mpc.h.j2
 SOURCE_TEMPLATE = {**SOLVER_TEMPLATE, "ann": "hilo_ann.c.j2"}
 NTOP = 11  # dual active set: violated rows kept from a full check (bench/das_distributions.py: the worst median
 # over its boxes and seeds was lowest at 11 of 6, 8, 9, 10, 11, 12, 16)
+KX_ROWS = 4  # dual active set: rows of K x summed together, four independent sums in flight instead of one chain
+# (64 states, N 80, 3,840 rows x 64: 0.22 -> 0.08 ms on the host; 8 rows: no faster, K is read from memory)
 BOUND_MARGIN = 10  # dual active set: infeasible once the summed dual gains pass 10 times the weak-duality bound
 
 
@@ -67,15 +69,22 @@ def source_text(name: str, sha256: str) -> str:
     return "".join(ch if ch.isascii() and (ch.isalnum() or ch in " '()._-") else "_" for ch in text)
 
 
+def _single(text: str) -> str:
+    return (text if ("." in text or "e" in text) else text + ".0") + "f"
+
+
 def _fmt(values, precision: str) -> str:
+    """C literals of the values: the shortest text that reads back the same double (repr), or 9 digits of the
+    float32 with an f suffix; infinite bounds as +-1e300. Through map over a list, not number by number:
+    the Gram triangle of the 64-state chain at N 80 (7.4M numbers) took 18 s that way, now ~2 s."""
     arr = np.asarray(values, dtype=float).ravel()
     if precision == "single":
-        out = []
-        for v in np.clip(arr, -3.0e38, 3.0e38).astype(np.float32):
-            t = f"{float(v):.9g}"
-            out.append((t if any(c in t for c in ".e") else t + ".0") + "f")
-        return ", ".join(out)
-    return ", ".join(repr(float(v)) if np.isfinite(v) else ("1e300" if v > 0 else "-1e300") for v in arr)
+        vals = np.clip(arr, -3.0e38, 3.0e38).astype(np.float32).astype(float).tolist()
+        return ", ".join(map(_single, map("{:.9g}".format, vals)))
+    items = list(map(repr, arr.tolist()))
+    for i in np.flatnonzero(~np.isfinite(arr)).tolist():
+        items[i] = "1e300" if arr[i] > 0 else "-1e300"
+    return ", ".join(items)
 
 
 def _scalar(v: float, precision: str) -> str:
@@ -162,7 +171,7 @@ def _das_context(qp, s: Settings, ctx: dict, tol: float) -> dict:
     lo0, hi0 = _bounded(d["LO0"], precision), _bounded(d["HI0"], precision)
     bounds = _periodic_bounds(lo0, hi0, nv, ctx["N"], ctx["rows_per_stage"], precision)
     return {
-        "nr": nr, "ntop": NTOP, "max_iter": max_iter, "warm": int(s.warm_start),
+        "nr": nr, "ntop": NTOP, "max_iter": max_iter, "warm": int(s.warm_start), "kb": KX_ROWS,
         "tol": _scalar(tol, precision), "tol_text": f"{tol:g}",
         "sing": _scalar(1e-10 if precision == "double" else 1e-5, precision),
         "big": _scalar(1e300 if precision == "double" else 3.0e38, precision),
