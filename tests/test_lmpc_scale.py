@@ -175,13 +175,13 @@ def test_codegen_reports_its_footprint_and_refuses_what_does_not_fit(tmp_path):
     assert r.exit_code == 2 and r.output.startswith(f"error: {spec}:{line}:12: controller.horizon: the generated "
                                                     "solver does not fit the target board: RAM 108.8 kB > 64 kB "
                                                     "(hint: "), r.output
-    assert "estimated flash 133.6 kB, RAM 108.8 kB" in r.output and "codegen.method: fgm" in r.output
+    assert "estimated flash 132.4 kB, RAM 108.8 kB" in r.output and "codegen.method: fgm" in r.output
     assert not (tmp_path / "big").exists()
     # a board named larger: written, with its estimate on the terminal and in footprint.json
     spec.write_text(chain_spec(8, 20).replace("simulation:", "codegen:\n  target: {flash_kb: 512, ram_kb: 128}\n"
                                               "simulation:"))
     r = CliRunner().invoke(app, ["codegen", str(spec), "--out", str(tmp_path / "ok")])
-    assert r.exit_code == 0 and "estimated flash 133.6 kB (of 512), RAM 108.8 kB (of 128)" in r.output, r.output
+    assert r.exit_code == 0 and "estimated flash 132.4 kB (of 512), RAM 108.8 kB (of 128)" in r.output, r.output
     fp = json.loads((tmp_path / "ok" / "footprint.json").read_text())
     assert (fp["nx"], fp["nu"], fp["N"], fp["rows"], fp["fits"]) == (16, 4, 20, 160, True)
     # the Gram triangle of nr = N n_u + rows = 240: 28,920 numbers, the gains K (240 x 16), periodic bounds

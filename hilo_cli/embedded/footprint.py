@@ -17,10 +17,11 @@ import numpy as np
 
 from hilo_cli.embedded.c_project import ram_estimate
 
-# the code itself (text less the constant data) at -O2 on the M4F, measured on the lateral car: 9,416 bytes of
-# text of which 3,796 data (dual active set, since its columns are kept by column and reused: 7,972 before),
-# 4,808 of which 4,016 data (fgm); bench/embedded_scaling.py
-CODE_BYTES = {1: 5_600, 0: 800}  # by the context's method_code: 1 dual active set, 0 fgm
+# the code itself (text less the constant data) at -O2 on the M4F, measured on the lateral car: 8,224 bytes of
+# text of which 3,796 data (dual active set; 9,416 with the wide kernels of codegen.WIDE_ROWS), 4,808 of which
+# 4,016 data (fgm); bench/embedded_scaling.py
+CODE_BYTES = {1: 4_400, 0: 800}  # by the context's method_code: 1 dual active set, 0 fgm
+WIDE_CODE_BYTES = 1_200  # the dual active set's wide kernels (problems of codegen.WIDE_ROWS rows and more)
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ def constants(ctx: dict) -> int:
 def sizes_context(qp, settings) -> dict:
     """What the estimate reads of a solver's template context, without computing or formatting its data (the
     Gram matrix alone takes seconds at a few million entries): refusing a problem costs nothing."""
-    from hilo_cli.embedded.codegen import METHOD_CODE, NTOP, _bounded, _common, _periodic_bounds
+    from hilo_cli.embedded.codegen import METHOD_CODE, NTOP, WIDE_ROWS, _bounded, _common, _periodic_bounds
 
     ctx = _common(qp, "solver", "", settings.precision)
     ctx["method_code"] = METHOD_CODE[settings.method]
@@ -63,7 +64,7 @@ def sizes_context(qp, settings) -> dict:
         nr = ctx["nv"] + ctx["m"]
         lo0 = _bounded(np.concatenate([qp.u_lb, qp.lb0]), settings.precision)
         hi0 = _bounded(np.concatenate([qp.u_ub, qp.ub0]), settings.precision)
-        ctx.update(nr=nr, ngram=nr * (nr + 1) // 2, ntop=NTOP,
+        ctx.update(nr=nr, ngram=nr * (nr + 1) // 2, ntop=NTOP, wide=nr >= WIDE_ROWS,
                    **_periodic_bounds(lo0, hi0, ctx["nv"], ctx["N"], ctx["rows_per_stage"], settings.precision))
     return ctx
 
@@ -73,4 +74,5 @@ def footprint(ctx: dict) -> Footprint:
     size = 8 if ctx["real"] == "double" else 4
     n = constants(ctx)
     method = "dual_active_set" if ctx["method_code"] == 1 else "fgm"
-    return Footprint(size * n + CODE_BYTES[ctx["method_code"]], ram_estimate(ctx), n, method)
+    code = CODE_BYTES[ctx["method_code"]] + (WIDE_CODE_BYTES if ctx.get("wide") else 0)
+    return Footprint(size * n + code, ram_estimate(ctx), n, method)
