@@ -15,7 +15,7 @@ def problem():
     x = ca.MX.sym("x", 2)
     nlp = {"x": x, "p": ca.MX.sym("p", 0), "f": (x[0] - 2) ** 2 + (x[1] + 1) ** 2, "g": x[0] + x[1]}
     return SimpleNamespace(nlp=nlp, lbw=np.array([-np.inf, -np.inf]), ubw=np.array([1.0, np.inf]),
-                           lbg=np.array([-3.0]), ubg=np.array([np.inf]))
+                           lbg=np.array([-3.0]), ubg=np.array([np.inf]), equality=[False])
 
 
 def residuals(x, lam_x, lam_g):

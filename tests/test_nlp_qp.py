@@ -106,7 +106,7 @@ def test_what_is_not_a_qp_keeps_the_nlp_modes():
     m = moving.controller_model
     assert linear_model(m)
     tr = NMPC.from_problem(moving).tr
-    route, why = qp_route(moving.spec.controller, m, tr, m.p_values)
+    route, why = qp_route(m, tr, m.p_values)
     assert route is None and "time" in why
 
 

@@ -31,9 +31,9 @@ def _complementarity(lam, v, lb, ub):
 
 def kkt_residuals(tr: Transcription) -> ca.Function:
     """(w, p, lam_x, lam_g) -> (stationarity, constraint violation, bound violation, complementarity), all in
-    the inf-norm. Without the last, a point with a multiplier of the wrong sign passed as converged: the compiled
-    SQP on the 64-state chain at N 40 reported success at every step with a closed-loop cost of 3120 where the
-    (convex) problem's optimum gives 1240."""
+    the inf-norm. Without the last, a stationary feasible point with a multiplier on an inactive or infinite side
+    passes as converged (tests/test_kkt_check.py); a candidate cause of the compiled SQP's "successful" steps on
+    the 64-state chain at N 40 (closed-loop cost 3120 where the convex problem's optimum gives 1240)."""
     nlp = tr.nlp
     x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
     lam_x, lam_g = ca.MX.sym("lam_x", x.shape[0]), ca.MX.sym("lam_g", g.shape[0])
@@ -42,8 +42,7 @@ def kkt_residuals(tr: Transcription) -> ca.Function:
     lbw, ubw = np.clip(tr.lbw, -BIG, BIG), np.clip(tr.ubw, -BIG, BIG)
     viol_g = ca.vertcat(lbg - g, g - ubg, 0)
     viol_x = ca.vertcat(lbw - x, x - ubw, 0)
-    eq = np.asarray(tr.lbg == tr.ubg)  # an equality's multiplier has either sign
-    ineq = np.flatnonzero(~eq).tolist()
+    ineq = np.flatnonzero(~np.asarray(tr.equality, dtype=bool)).tolist()  # an equality's multiplier has any sign
     comp = ca.fmax(_complementarity(lam_x, x, lbw, ubw),
                    _complementarity(lam_g[ineq], g[ineq], lbg[ineq], ubg[ineq]) if ineq else ca.MX(0))
     return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x), comp])

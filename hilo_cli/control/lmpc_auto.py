@@ -66,7 +66,7 @@ def gram_entries(ctrl, model) -> int:
     return nr * (nr + 1) // 2
 
 
-def _compiler() -> str:
+def compile_refusal() -> str:
     """'' when auto may compile, else why not."""
     if os.environ.get("HILO_COMPILE", "1") == "0":
         return "HILO_COMPILE=0"
@@ -88,7 +88,7 @@ def choose(ctrl, model) -> Route:
     if soft:
         notes.append("a soft rate bound: only the sparse QP has slacks")
     else:
-        entries, why = gram_entries(ctrl, model), _compiler()
+        entries, why = gram_entries(ctrl, model), compile_refusal()
         if entries <= GENERATED_MAX_GRAM and not why:
             return Route("generated", "generated")
         notes.append(why or f"Gram matrix of {entries:,} entries > {GENERATED_MAX_GRAM:,}")

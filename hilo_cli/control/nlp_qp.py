@@ -19,7 +19,6 @@ small. Larger or other problems keep auto's NLP modes (control/solver_auto.py).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -28,11 +27,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from hilo_cli.control.condensing import CondensedQP
-from hilo_cli.control.lmpc_auto import CONDENSED_MAX_INPUTS, GENERATED_MAX_GRAM, _compiler, host_settings
+from hilo_cli.control.lmpc_auto import CONDENSED_MAX_INPUTS, GENERATED_MAX_GRAM, compile_refusal, host_settings
 from hilo_cli.control.qp_options import qp_options
 
 MAX_CONDENSED_ENTRIES = 20_000_000  # the dense map S (dependent x free variables): 160 MB
-FREE_KINDS = ("u", "s")  # label kinds of free variables: inputs, slacks of soft rows (names 's...')
 
 
 @dataclass
@@ -51,7 +49,7 @@ class LinearQuadratic:
     S: np.ndarray  # nw x nU: w = S U + s0 + T theta
     s0: np.ndarray
     T: np.ndarray
-    ntheta: int
+    cost: ca.Function  # (w, theta) -> the NLP's objective
 
     def primal(self, U: np.ndarray, theta: np.ndarray) -> np.ndarray:
         return self.S @ U + self.s0 + self.T @ theta
@@ -68,6 +66,8 @@ def linear_model(model) -> bool:
 
 
 def free_variable(label: tuple) -> bool:
+    """Inputs ('u', 'u.<node>') and the slacks of soft rows ('s<row name>') are free; states, algebraic and
+    collocation values and input copies ('x', 'z', 'v', 'uc') follow from them through the equality rows."""
     return label[1].split(".")[0] == "u" or label[1].startswith("s")
 
 
@@ -76,8 +76,8 @@ def _sparse(dm) -> sp.csc_matrix:
 
 
 def extract(tr, p_values: np.ndarray, rate: bool):  # long: the QP's data, then its checks
-    """(H, C, c0, J, Gth, g00) of the NLP over theta = x_0 (and u_prev where ``rate``), or a reason
-    why the NLP is not a QP of that form."""
+    """(H, C, c0, J, Gth, g00, cost) of the NLP over theta = x_0 (and u_prev where ``rate``), cost(w, theta)
+    its objective, or a reason why the NLP is not a QP of that form."""
     nlp = ca.Function("nlp", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]])
     try:
         nlp = nlp.expand()
@@ -101,7 +101,7 @@ def extract(tr, p_values: np.ndarray, rate: bool):  # long: the QP's data, then 
                                              ca.jacobian(g, th), g])
     H, C, c0, J, Gth, g00 = data(*zero)
     return _sparse(H), np.array(ca.densify(C)), np.array(c0).ravel(), _sparse(J), \
-        np.array(ca.densify(Gth)), np.array(g00).ravel()
+        np.array(ca.densify(Gth)), np.array(g00).ravel(), ca.Function("qp_cost", [w, th], [f])
 
 
 def condense_nlp(tr, p_values: np.ndarray, rate: bool):  # long: the elimination, the cost, then the rows
@@ -117,7 +117,7 @@ def condense_nlp(tr, p_values: np.ndarray, rate: bool):  # long: the elimination
     got = extract(tr, p_values, rate)
     if isinstance(got, str):
         return got
-    H, C, c0, J, Gth, g00 = got
+    H, C, c0, J, Gth, g00, cost = got
     Je = J[np.flatnonzero(eq)]
     ED, EI = Je[:, dep].tocsc(), Je[:, ind].toarray()
     try:
@@ -155,7 +155,7 @@ def condense_nlp(tr, p_values: np.ndarray, rate: bool):  # long: the elimination
         L.extend(-(Ji @ T + Gth[ineq]))
     m = len(rows)
     return LinearQuadratic(Hc, F, f0, np.array(rows).reshape(m, nU), np.array(lb0), np.array(ub0),
-                           np.array(L).reshape(m, nth), lbw[ind].copy(), ubw[ind].copy(), S, s0, T, nth)
+                           np.array(L).reshape(m, nth), lbw[ind].copy(), ubw[ind].copy(), S, s0, T, cost)
 
 
 def positive_definite(H: np.ndarray) -> bool:
@@ -223,10 +223,9 @@ class QPRoute:
     """The NLP solved as its condensed QP: ``solve(theta)`` -> (w, ok, status, iterations); ``label`` for
     summary.json's solver_mode."""
 
-    def __init__(self, lq: LinearQuadratic, backend, cost: ca.Function, rate: bool):
-        self.lq, self.backend, self.cost, self.rate = lq, backend, cost, rate
+    def __init__(self, lq: LinearQuadratic, backend, rate: bool):
+        self.lq, self.backend, self.rate = lq, backend, rate
         self.label = f"QP ({backend.kind}; the NLP is a QP: linear model, quadratic cost, linear constraints)"
-        self.seconds = 0.0
 
     def reset(self) -> None:
         self.backend.reset()
@@ -238,41 +237,26 @@ class QPRoute:
         th = self.theta(x0, u_prev)
         U, ok, status, iters = self.backend.solve(th)
         w = self.lq.primal(U, th)
-        return w, float(self.cost(w, th)), ok, ("Solve_Succeeded" if ok else status), iters
+        return w, float(self.lq.cost(w, th)), ok, ("Solve_Succeeded" if ok else status), iters
 
 
-def qp_route(ctrl, model, tr, p_values: np.ndarray) -> tuple[QPRoute | None, str]:
+def qp_route(model, tr, p_values: np.ndarray) -> tuple[QPRoute | None, str]:
     """The QP route of an auto NMPC, or None and why not (a cheap refusal first: most NLPs are not QPs)."""
     if tr.free_dt is not None or tr.single or not tr.fix_x0:
         return None, "not a fixed-step multiple-shooting NLP"
     if not linear_model(model):
         return None, "the model is not linear"
-    start = time.perf_counter()
-    rate = tr._rates is not None and tr._rates.any
+    rate = tr.rates_any
     lq = condense_nlp(tr, p_values, rate)
     if isinstance(lq, str):
         return None, lq
     nU = lq.H.shape[0]
     if not positive_definite(lq.H):
         return None, "the condensed Hessian is singular (a free variable without a quadratic weight)"
-    cost = extract_cost(tr, p_values, rate)
     nr = nU + lq.E.shape[0]
     one_block = tr.tree is None and tr.Nc == tr.N and nU == tr.N * model.nu
-    if not rate and one_block and nr * (nr + 1) // 2 <= GENERATED_MAX_GRAM and not _compiler():
-        route = QPRoute(lq, GeneratedBackend(lq, tr.N, model.nx), cost, rate)
-    elif nU <= CONDENSED_MAX_INPUTS:
-        route = QPRoute(lq, DaqpBackend(lq), cost, rate)
-    else:
-        return None, f"{nU} free variables: too many for the dense QP"
-    route.seconds = time.perf_counter() - start
-    return route, ""
-
-
-def extract_cost(tr, p_values: np.ndarray, rate: bool) -> ca.Function:
-    """f(w, theta): the NLP's objective with the model's parameters and the time fixed (t_0 has no part)."""
-    m = tr.model
-    w, x0, up = ca.MX.sym("w", tr.nlp["x"].shape[0]), ca.MX.sym("x0", m.nx), ca.MX.sym("u_prev", m.nu)
-    f = ca.Function("f", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"]])
-    th = ca.vertcat(x0, up) if rate else x0
-    out = f(w, ca.vertcat(x0, ca.DM(p_values), 0.0, up if rate else ca.DM.zeros(m.nu)))
-    return ca.Function("qp_cost", [w, th], [out]).expand()
+    if not rate and one_block and nr * (nr + 1) // 2 <= GENERATED_MAX_GRAM and not compile_refusal():
+        return QPRoute(lq, GeneratedBackend(lq, tr.N, model.nx), rate), ""
+    if nU <= CONDENSED_MAX_INPUTS:
+        return QPRoute(lq, DaqpBackend(lq), rate), ""
+    return None, f"{nU} free variables: too many for the dense QP"

@@ -46,7 +46,7 @@ class NMPC(ControllerKind):
         self.tr = tr = Transcription(model, objective, ctrl, fix_x0=sqp)
         # solver auto on an NLP that is a QP: its condensed QP (control/nlp_qp.py), else the mode of
         # control/solver_auto.py (None when the spec pins a solver)
-        self.qp = qp_route(ctrl, model, tr, model.p_values)[0] if auto and sqp and compile_step_function else None
+        self.qp = qp_route(model, tr, model.p_values)[0] if auto and sqp and compile_step_function else None
         self.plan = plan = Plan("qp", False, "", 0, "multiple shooting", self.qp.label) if self.qp else \
             auto_plan(ctrl, model, steps, len(tr.w.labels)) if auto else None
         if plan is not None and plan.name == "ipopt" and sqp:  # too large for qrqp: IPOPT's own NLP
@@ -56,13 +56,13 @@ class NMPC(ControllerKind):
         if self.plant_nx < model.nx and not ctrl.solver.real_time_iteration:
             # path following: the path variable's guess is not shifted (ocp/path_following.py says why)
             self._w_shift = hold_path_variable(tr.w.labels, self._w_shift, self.plant_nx)
-        self.solver_name = name = "qp" if self.qp else solver_options(ctrl, tr, False, plan)[0]
-        self.cold_solver = self.solver = None  # the QP route needs no NLP solver of its own
+        name, self.cold_solver, self.solver = "qp", None, None  # the QP route needs no NLP solver of its own
         if not self.qp:
-            _, cold = solver_options(ctrl, tr, warm=False, plan=plan)
+            name, cold = solver_options(ctrl, tr, warm=False, plan=plan)
             _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start, plan=plan)
             self.cold_solver = ca.nlpsol("nmpc", name, tr.nlp, cold)
             self.solver = self.cold_solver if warm == cold else ca.nlpsol("nmpc_warm", name, tr.nlp, warm)
+        self.solver_name = name
         self._compiled = None
         self._kkt = kkt_residuals(tr) if name == "sqpmethod" else None
         if (plan.compile if plan else ctrl.solver.compile) and compile_step_function:
@@ -324,8 +324,9 @@ class NMPC(ControllerKind):
             self.prev = tuple(np.array(b) for b in self._compiled.res[:3])
         self.cold_solver = ca.nlpsol("nmpc", "ipopt", tr.nlp, cold)
         self.solver = ca.nlpsol("nmpc_warm", "ipopt", tr.nlp, warm)
+        fast = "the QP" if self.qp is not None else "the SQP method"
         self._compiled = self._fallback = self._fallback_cold = self._kkt = self.qp = None
-        self.mode = f"ipopt (from step {self._demotion.at_step}: the SQP method failed {DEMOTE_FAILURES} of " \
+        self.mode = f"ipopt (from step {self._demotion.at_step}: {fast} failed {DEMOTE_FAILURES} of " \
                     f"{DEMOTE_WINDOW} steps)"
 
     def predicted_states(self) -> np.ndarray:

@@ -27,12 +27,19 @@ SOURCE_TEMPLATE = {**SOLVER_TEMPLATE, "ann": "hilo_ann.c.j2"}
 NTOP = 11  # dual active set: violated rows kept from a full check (bench/das_distributions.py: the worst median
 # over its boxes and seeds was lowest at 11 of 6, 8, 9, 10, 11, 12, 16)
 KX_ROWS = 4  # dual active set: rows of K x summed together, four independent sums in flight instead of one chain
+# (64 states, N 80, 3,840 rows x 64: 0.22 -> 0.08 ms on the host; 8 rows: no faster, K is read from memory)
 # dual active set: from this many rows on (more than a 64 kB board holds) the slack sums also run sixteen rows at
 # a time, the top list's four at a time and K x KX_ROWS rows at a time: the 64-state chain at N 80 (3,840 rows)
 # gains from all three; below, plain loops keep the lateral car's solver at 8,224 B of M4F text in float
 # (9,416 with them, 7,976 before the column cache)
 WIDE_ROWS = 256
-# (64 states, N 80, 3,840 rows x 64: 0.22 -> 0.08 ms on the host; 8 rows: no faster, K is read from memory)
+
+
+def wide_kernels(nr: int) -> bool:
+    """Whether the dual active set of nr rows gets the wide kernels (WIDE_ROWS)."""
+    return nr >= WIDE_ROWS
+
+
 BOUND_MARGIN = 10  # dual active set: infeasible once the summed dual gains pass 10 times the weak-duality bound
 
 
@@ -176,8 +183,8 @@ def _das_context(qp, s: Settings, ctx: dict, tol: float) -> dict:
     lo0, hi0 = _bounded(d["LO0"], precision), _bounded(d["HI0"], precision)
     bounds = _periodic_bounds(lo0, hi0, nv, ctx["N"], ctx["rows_per_stage"], precision)
     return {
-        "nr": nr, "ntop": NTOP, "max_iter": max_iter, "warm": int(s.warm_start), "wide": nr >= WIDE_ROWS,
-        "kb": KX_ROWS if nr >= WIDE_ROWS else 1,
+        "nr": nr, "ntop": NTOP, "max_iter": max_iter, "warm": int(s.warm_start), "wide": wide_kernels(nr),
+        "kb": KX_ROWS if wide_kernels(nr) else 1,
         "tol": _scalar(tol, precision), "tol_text": f"{tol:g}",
         "sing": _scalar(1e-10 if precision == "double" else 1e-5, precision),
         "big": _scalar(1e300 if precision == "double" else 3.0e38, precision),

@@ -56,7 +56,7 @@ def constants(ctx: dict) -> int:
 def sizes_context(qp, settings) -> dict:
     """What the estimate reads of a solver's template context, without computing or formatting its data (the
     Gram matrix alone takes seconds at a few million entries): refusing a problem costs nothing."""
-    from hilo_cli.embedded.codegen import METHOD_CODE, NTOP, WIDE_ROWS, _bounded, _common, _periodic_bounds
+    from hilo_cli.embedded.codegen import METHOD_CODE, NTOP, _bounded, _common, _periodic_bounds, wide_kernels
 
     ctx = _common(qp, "solver", "", settings.precision)
     ctx["method_code"] = METHOD_CODE[settings.method]
@@ -64,7 +64,7 @@ def sizes_context(qp, settings) -> dict:
         nr = ctx["nv"] + ctx["m"]
         lo0 = _bounded(np.concatenate([qp.u_lb, qp.lb0]), settings.precision)
         hi0 = _bounded(np.concatenate([qp.u_ub, qp.ub0]), settings.precision)
-        ctx.update(nr=nr, ngram=nr * (nr + 1) // 2, ntop=NTOP, wide=nr >= WIDE_ROWS,
+        ctx.update(nr=nr, ngram=nr * (nr + 1) // 2, ntop=NTOP, wide=wide_kernels(nr),
                    **_periodic_bounds(lo0, hi0, ctx["nv"], ctx["N"], ctx["rows_per_stage"], settings.precision))
     return ctx
 

@@ -55,6 +55,7 @@ class Transcription:
         self._x0p, self._pp, t0p = ca.MX.sym("x0", m.nx), ca.MX.sym("p", m.np_), ca.MX.sym("t0")
         self._uprev = ca.MX.sym("u_prev", m.nu)
         self._objective, self._rates, self.tree = objective, objective.rates, objective.scenarios
+        self.rates_any = self._rates is not None and bool(self._rates.any)  # u_prev is then a parameter
         self._sx, self._su, self._sz = m.scales("x"), m.scales("u"), m.scales("z")
         self.scaled = bool(np.any(self._sx != 1) or np.any(self._su != 1) or np.any(self._sz != 1))
         self._symbols: dict = {}  # id of a physical expression -> the NLP's (scaled) symbol behind it
@@ -235,7 +236,7 @@ class Transcription:
                 self._margins.append((gk, path.lb, path.ub))
         prob = self._prob[k, node]
         J = J + self._weighted(prob, self._objective.stage(t, Xk, Zk, uk, pnode, dtk))
-        if self._rates is not None and self._rates.any and k < self.Nc:
+        if self.rates_any and k < self.Nc:
             # u_{k-1} enters stage k as a copy held by an equality: the rate term's curvature then stays inside
             # the stage (a Hessian of stage blocks, which the SQP's block-wise convexification needs)
             before = self._uprev
