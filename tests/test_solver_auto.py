@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+import hilo_cli.control.eliminated_sqp as eliminated_sqp
 import hilo_cli.control.solver_auto as solver_auto
 from hilo_cli.cli.app import app
 from hilo_cli.errors import SpecError
@@ -129,16 +130,43 @@ def test_the_bike_set_point_compiles_once_and_runs_faster_than_ipopt(tmp_path, m
     monkeypatch.delenv("HILO_COMPILE")  # tests/conftest.py's: auto compiles here as it does for a user
     first, out = run_cli(tmp_path, "bike_setpoint", out="a")  # 100 steps: auto compiles
     cache = Path(os.environ["HILO_CACHE_DIR"])
-    libs = sorted(cache.rglob("hilo_step.so"))
+    libs = sorted(cache.rglob("hilo_esqp.so"))
     second, _ = run_cli(tmp_path, "bike_setpoint", out="b")
-    assert libs and sorted(cache.rglob("hilo_step.so")) == libs  # the second run compiled nothing
+    assert libs and sorted(cache.rglob("hilo_esqp.so")) == libs  # the second run compiled nothing
     assert second["setup_time_s"] < first["setup_time_s"]
     ipopt, _ = run_cli(tmp_path, "bike_setpoint", "controller.solver.name=ipopt", out="c")
     for s in (first, second):
-        assert s["solver_mode"] == "sqpmethod compiled (multiple shooting)" and s["fallbacks"] == 0
+        assert s["solver_mode"] == "SQP compiled, collocation values eliminated (multiple shooting)"
+        assert s["fallbacks"] == 0
         assert abs(s["closed_loop_cost"] - ipopt["closed_loop_cost"]) <= 1e-6 * ipopt["closed_loop_cost"]
-    # measured 5.3x on a loaded 2-core machine (0.68 against 3.6 ms); 3x leaves room for a noisy CI runner
-    assert ipopt["solve_time_s"]["median"] >= 3 * second["solve_time_s"]["median"]
+    # measured 10.5x on the 2-core machine (0.34 against 3.6 ms; CasADi's sqpmethod compiled: 0.9 ms); 5x
+    # leaves room for a noisy CI runner
+    assert ipopt["solve_time_s"]["median"] >= 5 * second["solve_time_s"]["median"]
+
+
+@pytest.mark.parametrize("name, large", [("cstr_nominal", False), ("tank_dae", False), ("cstr_nominal", True)])
+def test_the_compiled_eliminated_sqp_closed_loop_equals_ipopt_within_the_tolerance(name, large, monkeypatch):
+    """The collocation problems under auto's compiled mode (control/eliminated_sqp.py), held as the uncompiled
+    modes are in the first test: against IPOPT at tol 1e-11, no farther than 10 times IPOPT's own distance.
+    ``large``: the CSTR treated as an NLP above qrqp's cold-start size and the optimized-linearization size (the
+    robust CSTR's case, whose compile alone takes ~40 s): its first step is IPOPT's, not counted as a fallback."""
+    monkeypatch.delenv("HILO_COMPILE")
+    if large:
+        monkeypatch.setattr(solver_auto, "MAX_SQP_VARIABLES", 100)
+        monkeypatch.setattr(eliminated_sqp, "PLAIN_LINEARIZATION", 100)
+    auto = loop(name, "controller.solver.name=auto", "controller.solver.compile=true")[1]
+    ipopt = loop(name, "controller.solver.name=ipopt")[1]
+    exact = loop(name, "controller.solver.name=ipopt", "controller.solver.tol=1e-11")[1]
+    assert auto.infos[0].mode.startswith("SQP compiled, collocation values eliminated")
+    assert ("cold steps by IPOPT" in auto.infos[0].mode) == large
+    assert auto.infos[0].status.endswith("(IPOPT: a cold step of this size)") == large
+    assert not any(i.fallback for i in auto.infos)
+    n = solved_steps(auto, ipopt, exact)
+    assert n == auto.steps
+    X, U = np.vstack([auto.X, ipopt.X, exact.X]), np.vstack([auto.U, ipopt.U, exact.U])
+    scale_x, scale_u = (np.maximum.reduce([np.ptp(M, axis=0), 1e-3 * np.max(np.abs(M), axis=0),
+                                           np.full(M.shape[1], 1e-3)]) for M in (X, U))
+    assert distance(auto, exact, n, scale_x, scale_u) <= 10 * distance(ipopt, exact, n, scale_x, scale_u) + 1e-6
 
 
 def test_without_a_c_compiler_auto_runs_uncompiled_and_says_so(tmp_path, monkeypatch):

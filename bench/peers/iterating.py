@@ -92,6 +92,9 @@ def cartpole_loop(tool) -> dict:
 
 HILO_MODES = {  # name -> overrides (the spec's own settings otherwise: solver auto, the default)
     "hilo auto (default)": [],
+    # 50-step runs stay uncompiled by default (solver_auto.COMPILE_STEPS); compiled, a collocation NLP runs the
+    # SQP with its collocation values eliminated (control/eliminated_sqp.py)
+    "hilo auto compiled": ["controller.solver.compile=true"],
     "hilo ipopt": ["controller.solver.name=ipopt"],
     "hilo sqp exact Hessian": ["controller.solver.name=sqpmethod",
                                "controller.solver.options={convexify_strategy: none}"],

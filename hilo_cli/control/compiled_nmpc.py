@@ -35,9 +35,15 @@ def kkt_residuals(tr: Transcription) -> ca.Function:
     passes as converged (tests/test_kkt_check.py); a candidate cause of the compiled SQP's "successful" steps on
     the 64-state chain at N 40 (closed-loop cost 3120 where the convex problem's optimum gives 1240)."""
     nlp = tr.nlp
-    x, p, f, g = nlp["x"], nlp["p"], nlp["f"], nlp["g"]
+    x, g = nlp["x"], nlp["g"]
     lam_x, lam_g = ca.MX.sym("lam_x", x.shape[0]), ca.MX.sym("lam_g", g.shape[0])
-    grad = ca.gradient(f, x) + ca.mtimes(ca.jacobian(g, x).T, lam_g) + lam_x
+    out = kkt_terms(tr, x, g, ca.gradient(nlp["f"], x), ca.jacobian(g, x), lam_x, lam_g)
+    return ca.Function("kkt", [x, nlp["p"], lam_x, lam_g], list(out))
+
+
+def kkt_terms(tr: Transcription, x, g, grad, jac, lam_x, lam_g):
+    """The four residuals of kkt_residuals from the point's constraint values, gradient and Jacobian."""
+    grad = grad + ca.mtimes(jac.T, lam_g) + lam_x
     lbg, ubg = np.clip(tr.lbg, -BIG, BIG), np.clip(tr.ubg, -BIG, BIG)
     lbw, ubw = np.clip(tr.lbw, -BIG, BIG), np.clip(tr.ubw, -BIG, BIG)
     viol_g = ca.vertcat(lbg - g, g - ubg, 0)
@@ -45,7 +51,7 @@ def kkt_residuals(tr: Transcription) -> ca.Function:
     ineq = np.flatnonzero(~np.asarray(tr.equality, dtype=bool)).tolist()  # an equality's multiplier has any sign
     comp = ca.fmax(_complementarity(lam_x, x, lbw, ubw),
                    _complementarity(lam_g[ineq], g[ineq], lbg[ineq], ubg[ineq]) if ineq else ca.MX(0))
-    return ca.Function("kkt", [x, p, lam_x, lam_g], [ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x), comp])
+    return ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x), comp
 
 
 def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: bool = False):

@@ -8,8 +8,10 @@ import time
 import casadi as ca
 import numpy as np
 
+import hilo_cli.control.solver_auto as solver_auto
 from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo, solver_message
 from hilo_cli.control.compiled_nmpc import compile_step, kkt_residuals
+from hilo_cli.control.eliminated_sqp import EliminatedSQP, interval_groups
 from hilo_cli.control.nlp_options import solver_options
 from hilo_cli.control.nlp_qp import qp_route
 from hilo_cli.control.solver_auto import DEMOTE_FAILURES, DEMOTE_WINDOW, Demotion, Plan, ipopt_alone, ipopt_twin
@@ -47,8 +49,10 @@ class NMPC(ControllerKind):
         # solver auto on an NLP that is a QP: its condensed QP (control/nlp_qp.py), else the mode of
         # control/solver_auto.py (None when the spec pins a solver)
         self.qp = qp_route(model, tr, model.p_values)[0] if auto and sqp and compile_step_function else None
+        groups = interval_groups(tr)[0] if auto and sqp and not self.qp else []  # collocation values to eliminate
+        reduced = len(tr.w.labels) - sum(len(v) for v, _ in groups) if groups else None
         self.plan = plan = Plan("qp", False, "", 0, "multiple shooting", self.qp.label) if self.qp else \
-            auto_plan(ctrl, model, steps, len(tr.w.labels)) if auto else None
+            auto_plan(ctrl, model, steps, len(tr.w.labels), reduced) if auto else None
         if plan is not None and plan.name == "ipopt" and sqp:  # too large for qrqp: IPOPT's own NLP
             self.tr = tr = Transcription(model, objective, ctrl)
         self.warm_start = ctrl.warm_start
@@ -56,8 +60,12 @@ class NMPC(ControllerKind):
         if self.plant_nx < model.nx and not ctrl.solver.real_time_iteration:
             # path following: the path variable's guess is not shifted (ocp/path_following.py says why)
             self._w_shift = hold_path_variable(tr.w.labels, self._w_shift, self.plant_nx)
-        name, self.cold_solver, self.solver = "qp", None, None  # the QP route needs no NLP solver of its own
-        if not self.qp:
+        self.esqp = None
+        if plan is not None and plan.name == "sqpmethod":  # a collocation NLP: its values leave the QPs
+            self.esqp, plan = self._eliminated(tr, plan, groups, compile_step_function)
+            self.plan = plan
+        name, self.cold_solver, self.solver = plan.name if plan else "qp", None, None
+        if not self.qp and not self.esqp:  # the QP routes need no NLP solver of their own
             name, cold = solver_options(ctrl, tr, warm=False, plan=plan)
             _, warm = solver_options(ctrl, tr, warm=ctrl.warm_start, plan=plan)
             self.cold_solver = ca.nlpsol("nmpc", name, tr.nlp, cold)
@@ -65,7 +73,7 @@ class NMPC(ControllerKind):
         self.solver_name = name
         self._compiled = None
         self._kkt = kkt_residuals(tr) if name == "sqpmethod" else None
-        if (plan.compile if plan else ctrl.solver.compile) and compile_step_function:
+        if (plan.compile if plan else ctrl.solver.compile) and compile_step_function and not self.esqp:
             try:
                 self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration)
             except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
@@ -85,6 +93,23 @@ class NMPC(ControllerKind):
         self.mode = plan.label if plan else name + (" compiled" if self._compiled is not None else "")
         self._demotion = Demotion()
         self.reset()
+
+    def _eliminated(self, tr: Transcription, plan: Plan, groups, compile_step_function: bool):
+        """auto's compiled SQP with the collocation values eliminated from its QPs (control/eliminated_sqp.py)
+        and its plan; (None, plan) where the NLP has no such values or the plan is uncompiled (CasADi's own
+        sqpmethod is faster than this iteration uncompiled: 1.4 against 2.4 ms on the bike set point)."""
+        if not groups or not (plan.compile and compile_step_function):
+            return None, plan
+        # above qrqp's size for a cold start, IPOPT solves the first step (robust CSTR: 0.18 s against 2.4)
+        cold = len(tr.w.labels) > solver_auto.MAX_SQP_VARIABLES
+        try:
+            return EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, True), \
+                Plan("esqp", True, "none", plan.max_iter, plan.shooting, "cold steps by IPOPT" if cold else plan.note)
+        except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
+            why = f"compiling failed: {str(e).strip().splitlines()[0][:120]}"
+            # uncompiled, an NLP of this size is IPOPT's (control/solver_auto.py's limit)
+            return None, Plan("ipopt", False, "", plan.max_iter, plan.shooting, why) if cold else \
+                plan.not_compiled(why)
 
     def reset(self) -> None:
         """Forget the previous solution and the path variable: the next solve starts cold, as the first."""
@@ -256,11 +281,19 @@ class NMPC(ControllerKind):
             status = "Real_Time_Iteration" if ok else status
         return w, lw, lg, f, ok, status, iters
 
+    def _solve_esqp(self, xc: np.ndarray, t: float, z0: np.ndarray):
+        if self.prev is None and self.plan.note == "cold steps by IPOPT":
+            return self._solve_fallback(xc, t, z0, "a cold step of this size", failed=False)
+        w0, lw0, lg0 = self._guess(xc, z0)
+        p = self.tr.parameters(xc, self.model.p_values, t, self.u_prev)
+        w, lw, lg, f, ok, status, iters = self.esqp.solve(w0, lw0, lg0, p)
+        return w.copy(), lw.copy(), lg.copy(), f, ok, status, iters
+
     def _solve_qp(self, xc: np.ndarray, t: float, z0: np.ndarray):
         w, f, ok, status, iters = self.qp.solve(xc, self.u_prev)
         return w, np.zeros(len(w)), np.zeros(len(self.tr.g.labels)), f, ok, status, iters
 
-    def _solve_fallback(self, xc: np.ndarray, t: float, z0: np.ndarray, why: str):
+    def _solve_fallback(self, xc: np.ndarray, t: float, z0: np.ndarray, why: str, failed: bool = True):
         tr, m = self.tr, self.model
         p = tr.parameters(xc, m.p_values, t, self.u_prev)
         # the same start the failed step had (the compiled step's inputs hold it; its outputs are the failure)
@@ -274,7 +307,8 @@ class NMPC(ControllerKind):
         stats = fallback.stats()
         w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
         what = "real-time iteration" if self.ctrl.solver.real_time_iteration else "step of " + self.mode
-        status = f"{stats.get('return_status', 'unknown')} (IPOPT, after a failed {what}: {why})"
+        status = f"{stats.get('return_status', 'unknown')} " + (f"(IPOPT, after a failed {what}: {why})" if failed
+                                                                else f"(IPOPT: {why})")
         if self._compiled is not None:  # the next compiled step starts from IPOPT's solution
             for buf, val in zip(self._compiled.res, (w, lw, lg)):
                 buf[:] = val
@@ -287,7 +321,7 @@ class NMPC(ControllerKind):
         xc = np.concatenate([x, self.internal]) if len(self.internal) else np.asarray(x, dtype=float)
         self._x0, self._t0, self._u_prev0 = xc, t, self.u_prev
         start = time.perf_counter()
-        run = self._solve_qp if self.qp is not None else \
+        run = self._solve_qp if self.qp is not None else self._solve_esqp if self.esqp is not None else \
             self._solve_compiled if self._compiled is not None else self._solve_nlp
         w, lw, lg, f, ok, status, iters = run(xc, t, z0)
         mode, fell_back = self.mode, not ok and self._fallback is not None
@@ -325,7 +359,7 @@ class NMPC(ControllerKind):
         self.cold_solver = ca.nlpsol("nmpc", "ipopt", tr.nlp, cold)
         self.solver = ca.nlpsol("nmpc_warm", "ipopt", tr.nlp, warm)
         fast = "the QP" if self.qp is not None else "the SQP method"
-        self._compiled = self._fallback = self._fallback_cold = self._kkt = self.qp = None
+        self._compiled = self._fallback = self._fallback_cold = self._kkt = self.qp = self.esqp = None
         self.mode = f"ipopt (from step {self._demotion.at_step}: {fast} failed {DEMOTE_FAILURES} of " \
                     f"{DEMOTE_WINDOW} steps)"
 

@@ -1,0 +1,116 @@
+"""auto's SQP with the collocation values eliminated from its QPs (control/eliminated_sqp.py): its steps are the
+full-space SQP's (CasADi's sqpmethod on the same NLP, exact Hessian), its solutions and multipliers IPOPT's at a
+tight tolerance, on the bike (Legendre), the CSTR (Radau, rate terms through input copies, a soft row, scaled
+variables) and the tank DAE (algebraic values among the collocation values); its line search; which NLPs it
+takes; and the compiled closed loop of the bike set point against IPOPT's."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import hilo_cli.control.eliminated_sqp as esqp
+from hilo_cli.control.qp_options import qp_options
+from hilo_cli.loop.problem import load_problem
+from hilo_cli.ocp.transcription import Transcription
+
+from helpers import PROBLEMS
+
+
+def nlp_of(name, *overrides):
+    p = load_problem(PROBLEMS / f"{name}.yaml", ["controller.solver.name=auto", *overrides])
+    m = p.controller_model
+    return m, Transcription(m, p.objective, p.spec.controller, fix_x0=True)
+
+
+def start(m, tr, x0=None):
+    x0 = m.x0 if x0 is None else np.asarray(x0, dtype=float)
+    return tr.initial_guess(x0, m.z0), tr.parameters(x0, m.p_values, 0.0, m.u_before)
+
+
+def ipopt(tr, w0, p, tol=1e-12):
+    s = ca.nlpsol("ref", "ipopt", tr.nlp, {"print_time": False, "ipopt": {
+        "print_level": 0, "sb": "yes", "tol": tol, "bound_relax_factor": 0.0}})
+    sol = s(x0=w0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    assert s.stats()["success"]
+    return (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
+
+
+def eliminated(tr, tol=1e-10):
+    groups, why = esqp.interval_groups(tr)
+    assert why is None
+    return esqp.EliminatedSQP(tr, groups, tol, 50, compile_c=False)
+
+
+def test_the_intervals_of_a_collocation_nlp_and_the_nlps_it_refuses():
+    _, tr = nlp_of("bike_setpoint")
+    groups, why = esqp.interval_groups(tr)
+    assert why is None and len(groups) == 20
+    assert all(len(v) == len(r) == 12 for v, r in groups)  # degree 3, 4 states
+    assert all({tr.w.labels[i][0] for i in v} == {k} for k, (v, _) in enumerate(groups))
+    for name, over in (("cartpole_swingup", ()), ("bike_setpoint", ("model.discretization.method=rk4",))):
+        assert esqp.interval_groups(nlp_of(name, *over)[1])[1].startswith("not a multiple-shooting collocation")
+    m, _ = nlp_of("bike_setpoint")
+    p = load_problem(PROBLEMS / "bike_setpoint.yaml", ["controller.solver.name=ipopt"])
+    assert esqp.interval_groups(Transcription(m, p.objective, p.spec.controller))[0] == []  # x_0 a variable
+
+
+def test_its_steps_are_the_full_space_sqp_steps():
+    m, tr = nlp_of("bike_setpoint")
+    w0, p = start(m, tr, [0.5, 0.2, 0.3, 0.1])
+    ref = ca.nlpsol("sqp", "sqpmethod", tr.nlp, {
+        "qpsol": "qrqp", "qpsol_options": qp_options("qrqp"), "convexify_strategy": "none", "print_time": False,
+        "print_header": False, "print_iteration": False, "print_status": False, "tol_pr": 1e-10,
+        "tol_du": 1e-10, "max_iter": 1})  # one full-space step from the same start
+    step = ref(x0=w0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
+    es = eliminated(tr)
+    es.max_iter = 1
+    w1 = es.solve(w0, np.zeros(len(w0)), np.zeros(len(tr.lbg)), p)[0]
+    assert np.max(np.abs(w1 - np.array(step["x"]).ravel())) <= 1e-9
+    w, lx, lg, f, ok, status, iters = eliminated(tr).solve(w0, np.zeros(len(w0)), np.zeros(len(tr.lbg)), p)
+    wr, lxr, lgr = ipopt(tr, w0, p)
+    assert ok and status == "Solve_Succeeded"
+    assert np.max(np.abs(w - wr)) <= 1e-7
+    # the multipliers of the eliminated rows too: they start the next step's Hessian and the KKT check
+    assert np.max(np.abs(lg - lgr)) <= 1e-6 * max(1.0, np.max(np.abs(lgr)))
+    assert np.max(np.abs(lx - lxr)) <= 1e-6 * max(1.0, np.max(np.abs(lxr)))
+
+
+@pytest.mark.parametrize("name, x0", [("cstr_nominal", [0.8, 0.5, 139.0, 135.0]), ("tank_dae", None)])
+def test_rates_soft_rows_scaling_and_algebraic_values(name, x0):
+    m, tr = nlp_of(name)
+    assert {"uc", "spath"} <= {kind for _, kind, _ in tr.w.labels} if name == "cstr_nominal" else m.nz > 0
+    w0, p = start(m, tr, x0)
+    w, lx, lg, f, ok, status, iters = eliminated(tr).solve(w0, np.zeros(len(w0)), np.zeros(len(tr.lbg)), p)
+    wr, _, lgr = ipopt(tr, w0, p)
+    assert ok, status
+    span = np.maximum(np.abs(wr), 1.0)
+    assert np.max(np.abs(w - wr) / span) <= 1e-6
+    assert np.max(np.abs(lg - lgr)) <= 1e-5 * max(1.0, np.max(np.abs(lgr)))
+
+
+def test_the_line_search_keeps_a_far_start_from_diverging(monkeypatch):
+    m, tr = nlp_of("cstr_nominal")
+    w0, p = start(m, tr)
+    rng = np.random.default_rng(1)
+    for _ in range(3):  # the fourth of these disturbed starts: full steps diverge from it
+        rng.standard_normal(len(w0))
+    w0 = np.clip(w0 * (1 + 0.3 * rng.standard_normal(len(w0))), tr.lbw, tr.ubw)
+    zeros = (np.zeros(len(w0)), np.zeros(len(tr.lbg)))
+    w, _, _, f, ok, status, _ = eliminated(tr, 1e-8).solve(w0, *zeros, p)
+    wr, _, _ = ipopt(tr, tr.initial_guess(m.x0, m.z0), p)
+    assert ok and np.max(np.abs(w - wr) / np.maximum(np.abs(wr), 1.0)) <= 1e-6
+    monkeypatch.setattr(esqp, "ARMIJO", -np.inf)  # every full step accepted
+    assert not eliminated(tr, 1e-8).solve(w0, *zeros, p)[4]
+
+
+def test_a_large_nlps_linearization_is_compiled_without_optimization():
+    x = ca.SX.sym("x")
+    cg = ca.CodeGenerator("probe.c", {"with_header": False})
+    cg.add(ca.Function("hilo_lin", [x], [ca.sin(x)]))
+    cg.add(ca.Function("other", [x], [ca.cos(x)]))
+    source = cg.dump()
+    marked = esqp._unoptimized(source, "hilo_lin")
+    head = marked.index("/* hilo_lin:(")
+    assert marked.count("HILO_NO_OPT static int") == 1 and marked.index("HILO_NO_OPT static int") > head
+    assert marked.index("HILO_NO_OPT static int") < marked.index("/* other:(")
+    assert esqp._unoptimized(source, "missing") == source
