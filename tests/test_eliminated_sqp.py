@@ -114,3 +114,16 @@ def test_a_large_nlps_linearization_is_compiled_without_optimization():
     assert marked.count("HILO_NO_OPT static int") == 1 and marked.index("HILO_NO_OPT static int") > head
     assert marked.index("HILO_NO_OPT static int") < marked.index("/* other:(")
     assert esqp._unoptimized(source, "missing") == source
+
+
+def test_ipopts_multipliers_of_inactive_constraints_are_dropped_before_a_warm_sqp_step():
+    m, tr = nlp_of("cstr_nominal")
+    w0, p = start(m, tr, [0.8, 0.5, 139.0, 135.0])
+    w, lx, lg = ipopt(tr, w0, p, tol=1e-10)
+    clx, clg = eliminated(tr).active_multipliers(w, lx, lg, p)
+    at_bound = (np.abs(w - tr.lbw) <= 1e-6 * np.maximum(1, np.abs(np.nan_to_num(tr.lbw, posinf=0, neginf=0)))) | \
+        (np.abs(tr.ubw - w) <= 1e-6 * np.maximum(1, np.abs(np.nan_to_num(tr.ubw, posinf=0, neginf=0))))
+    assert np.count_nonzero(lx[~at_bound]) > 0 and not np.any(clx[~at_bound])  # IPOPT's are all nonzero
+    assert np.any(at_bound) and np.array_equal(clx[at_bound], lx[at_bound])
+    eq = np.asarray(tr.equality)
+    assert np.array_equal(clg[eq], lg[eq])  # an equality's multiplier stays whatever its sign

@@ -30,6 +30,10 @@ from hilo_cli.embedded.toolchain import compile_library
 from hilo_cli.ocp.transcription import Transcription
 
 ARMIJO, MIN_STEP = 1e-4, 1e-6  # sufficient decrease of the merit function; the smallest step tried
+# qrqp's iterations a QP (its default: 1000): a warm QP changes a few constraints; one started from every bound
+# active (IPOPT's multipliers as they come) took 63 s on the robust CSTR. A QP stopped there gives a step the line
+# search and the KKT check judge (a nonconvex QP from a far start is not solved either, and the SQP recovers)
+QP_MAX_ITER = 200
 # above this many variables the linearization's C (one expanded expression) is compiled without optimization:
 # gcc -O3 took 347 s on the robust CSTR's (3026 variables), against 38 s with it at -O0 (15 ms a step against 13)
 PLAIN_LINEARIZATION = 1000
@@ -119,6 +123,16 @@ class EliminatedSQP:
         self._bound = [_bind(fns[0], self.args, self.res), _bind(fns[1], self.m_args, self.m_res)]
         self.trigger, self.merit = self._bound[0][2], self._bound[1][2]
         self.accept = max(100 * tol, 1e-6)
+        self._g = ca.Function("g_rows", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["g"]]).expand()
+        self._bounds = (tr.lbw, tr.ubw, tr.lbg, tr.ubg, ~np.asarray(tr.equality, dtype=bool))
+
+    def active_multipliers(self, w: np.ndarray, lx: np.ndarray, lg: np.ndarray, p: np.ndarray):
+        """An interior-point solution's multipliers (IPOPT's: every bound's is nonzero, if tiny) with those of
+        inactive bounds and inequality rows set to zero: qrqp reads a nonzero multiplier as an active constraint,
+        and from IPOPT's own it took 63 s on the robust CSTR's next step (against 13 ms from these)."""
+        lbw, ubw, lbg, ubg, ineq = self._bounds
+        g = np.array(self._g(w, p)).ravel()
+        return (_active(lx, w, lbw, ubw, np.ones(len(w), dtype=bool)), _active(lg, g, lbg, ubg, ineq))
 
     @staticmethod
     def _iteration(tr: Transcription, groups) -> tuple[ca.Function, ca.Function]:
@@ -163,7 +177,8 @@ class EliminatedSQP:
         JR = J[rest.tolist(), :]
         Ar = ca.mtimes(JR, T)
         off = g[rest.tolist()] + ca.mtimes(JR, t)
-        qp = ca.conic("qp", "qrqp", {"h": Hr.sparsity(), "a": Ar.sparsity()}, qp_options("qrqp"))
+        qp = ca.conic("qp", "qrqp", {"h": Hr.sparsity(), "a": Ar.sparsity()},
+                      {**qp_options("qrqp"), "max_iter": QP_MAX_ITER})
         wF = W[free.tolist()]
         sol = qp(h=Hr, g=gr, a=Ar, lba=ca.DM(tr.lbg[rest]) - off, uba=ca.DM(tr.ubg[rest]) - off,
                  lbx=ca.DM(tr.lbw[free]) - wF, ubx=ca.DM(tr.ubw[free]) - wF, lam_x0=LX[free.tolist()],
@@ -231,6 +246,14 @@ class EliminatedSQP:
                 lx += alpha * (lxr - lx)
                 lg += alpha * (lgr - lg)
         return wr, lxr, lgr, float(f1[0]), False, "Maximum_Iterations_Exceeded", self.max_iter
+
+
+def _active(lam, v, lb, ub, sided, tol: float = 1e-6):
+    """lam, zero where a one-sided (``sided``) constraint's side of the multiplier's sign is not active."""
+    near_ub = ub - v <= tol * np.maximum(1.0, np.abs(np.where(np.isfinite(ub), ub, 0.0)))
+    near_lb = v - lb <= tol * np.maximum(1.0, np.abs(np.where(np.isfinite(lb), lb, 0.0)))
+    keep = ~sided | ((lam > 0) & near_ub) | ((lam < 0) & near_lb)
+    return np.where(keep, lam, 0.0)
 
 
 def _unoptimized(source: str, name: str) -> str:

@@ -306,6 +306,8 @@ class NMPC(ControllerKind):
             return w0, lw0, lg0, float("nan"), False, f"{why}; IPOPT after it: {solver_message(e)}", -1
         stats = fallback.stats()
         w, lw, lg = (np.array(sol[k]).ravel() for k in ("x", "lam_x", "lam_g"))
+        if self.esqp is not None:  # the next SQP step's active set: IPOPT's multipliers of active constraints
+            lw, lg = self.esqp.active_multipliers(w, lw, lg, p)
         what = "real-time iteration" if self.ctrl.solver.real_time_iteration else "step of " + self.mode
         status = f"{stats.get('return_status', 'unknown')} " + (f"(IPOPT, after a failed {what}: {why})" if failed
                                                                 else f"(IPOPT: {why})")
