@@ -10,6 +10,7 @@ import pytest
 
 import hilo_cli.control.eliminated_sqp as esqp
 from hilo_cli.control.qp_options import qp_options
+from hilo_cli.loop.closed_loop import run_closed_loop
 from hilo_cli.loop.problem import load_problem
 from hilo_cli.ocp.transcription import Transcription
 
@@ -127,3 +128,27 @@ def test_ipopts_multipliers_of_inactive_constraints_are_dropped_before_a_warm_sq
     assert np.any(at_bound) and np.array_equal(clx[at_bound], lx[at_bound])
     eq = np.asarray(tr.equality)
     assert np.array_equal(clg[eq], lg[eq])  # an equality's multiplier stays whatever its sign
+
+
+def test_a_row_that_evaluates_to_nan_is_no_feasible_row():
+    g = ca.SX.sym("g", 2)
+    viol = ca.Function("viol", [g], [esqp._violation(g, ca.DM([0, 0]), ca.DM([1, 1]))])
+    assert float(viol(ca.DM([0.5, 2.0]))) == 1.0
+    assert np.isnan(float(viol(ca.DM([np.nan, 0.5]))))  # CasADi's fmax alone gives 0 for it
+
+
+def test_a_qp_that_qrqp_cannot_solve_fails_its_step_instead_of_returning_the_last_one(monkeypatch):
+    """Compiled, a failed qrqp call returns early and leaves the outputs of the previous call, which had
+    converged: before the return code was read, the step 'converged' to the previous sample's solution (the
+    bike's path following with collocation, step 39: qrqp cycles on a degenerate bound; from there the loop left
+    IPOPT's by 4.6 m)."""
+    monkeypatch.delenv("HILO_COMPILE")
+    over = ["model.discretization.method=collocation", "simulation.steps=42"]
+    auto = run_closed_loop(load_problem(PROBLEMS / "bike_path_following.yaml", over + [
+        "controller.solver.name=auto", "controller.solver.compile=true"]))
+    exact = run_closed_loop(load_problem(PROBLEMS / "bike_path_following.yaml", over + [
+        "controller.solver.name=ipopt", "controller.solver.tol=1e-11"]))
+    assert auto.infos[0].mode.startswith("SQP compiled, collocation values eliminated")
+    failed = [k for k, i in enumerate(auto.infos) if i.fallback]
+    assert failed and all("QP_Failed" in auto.infos[k].status for k in failed)
+    assert np.max(np.abs(auto.X - exact.X)) <= 1e-6

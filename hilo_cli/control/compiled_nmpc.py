@@ -90,6 +90,8 @@ class BufferedStep:
         call)."""
         self.trigger()
         w, lw, lg, f, du, pr, prx, comp = self.res
+        if self.buf.ret() != 0:  # the C function failed: its outputs are the previous call's, not this one's
+            return w, lw, lg, float("nan"), False, (1 if self.real_time else -1)
         # a converged step meets the KKT conditions; a real-time iteration (not converged by design) must
         # at least respect the bounds, which its QP keeps when it is solved
         ok = bool(prx[0] <= self.accept and (self.real_time or (du[0] <= self.accept and pr[0] <= self.accept

@@ -31,8 +31,7 @@ from hilo_cli.ocp.transcription import Transcription
 
 ARMIJO, MIN_STEP = 1e-4, 1e-6  # sufficient decrease of the merit function; the smallest step tried
 # qrqp's iterations a QP (its default: 1000): a warm QP changes a few constraints; one started from every bound
-# active (IPOPT's multipliers as they come) took 63 s on the robust CSTR. A QP stopped there gives a step the line
-# search and the KKT check judge (a nonconvex QP from a far start is not solved either, and the SQP recovers)
+# active (IPOPT's multipliers as they come) took 63 s on the robust CSTR. A QP that fails fails its step
 QP_MAX_ITER = 200
 # above this many variables the linearization's C (one expanded expression) is compiled without optimization:
 # gcc -O3 took 347 s on the robust CSTR's (3026 variables), against 38 s with it at -O0 (15 ms a step against 13)
@@ -96,7 +95,8 @@ def interval_groups(tr: Transcription) -> tuple[list[tuple[np.ndarray, np.ndarra
 
 
 class EliminatedSQP:
-    """solve(w0, lam_x0, lam_g0, p) -> (w, lam_x, lam_g, f, ok, status, iterations)."""
+    """solve(w0, lam_x0, lam_g0, p) -> (w, lam_x, lam_g, f, ok, status, iterations): the converged point, or on
+    failure the last accepted iterate (views of buffers the next solve overwrites)."""
 
     def __init__(self, tr: Transcription, groups, tol: float, max_iter: int, compile_c: bool):
         self.tol, self.max_iter = tol, max_iter
@@ -201,12 +201,12 @@ class EliminatedSQP:
         f1, g1, grad1, J1, _ = lin(W1, P, LG1)
         du, pr, prx, comp = kkt_terms(tr, W1, g1, grad1, J1, LX1, LG1)
         lb, ub = ca.DM(np.clip(tr.lbg, -BIG, BIG)), ca.DM(np.clip(tr.ubg, -BIG, BIG))
-        v0, v1 = (ca.sum1(ca.fmax(lb - gk, 0) + ca.fmax(gk - ub, 0)) for gk in (g, g1))
+        v0, v1 = (_violation(gk, lb, ub) for gk in (g, g1))
         outs = [W1, LX1, LG1, f1, v1, du, pr, prx, comp, f0, v0, ca.dot(grad, dw)]
         # dense: the buffer interface writes nonzeros only (lam_x is structurally zero at the values V)
         iteration = ca.Function("hilo_esqp", [W, LX, LG, P], [ca.densify(o) for o in outs])
         fm, gm = lin(W, P, ca.DM.zeros(ng))[:2]  # the line search's merit terms, from the same code
-        merit = ca.Function("hilo_merit", [W, P], [fm, ca.sum1(ca.fmax(lb - gm, 0) + ca.fmax(gm - ub, 0))])
+        merit = ca.Function("hilo_merit", [W, P], [fm, _violation(gm, lb, ub)])
         return iteration, merit
 
     def solve(self, w0: np.ndarray, lx0: np.ndarray, lg0: np.ndarray, p: np.ndarray):
@@ -222,12 +222,15 @@ class EliminatedSQP:
         w[:], lx[:], lg[:], P[:] = w0, lx0, lg0, p
         wr, lxr, lgr, f1, v1, du, pr, prx, comp, f0, v0, gdw = self.res
         rho = 0.0
+        buf = self._bound[0][1]
         for it in range(1, self.max_iter + 1):
             self.trigger()
-            if not (np.isfinite(f0[0]) and np.isfinite(gdw[0]) and np.all(np.isfinite(wr))):
-                return wr, lxr, lgr, float(f1[0]), False, "Non_Finite_Step", it
-            if np.isfinite(f1[0]) and du[0] <= self.tol and pr[0] <= self.tol and prx[0] <= self.accept and \
-                    comp[0] <= self.accept:
+            if buf.ret() != 0:  # qrqp failed: the C function returns early and its outputs are the previous call's
+                return w, lx, lg, float("nan"), False, "QP_Failed", it
+            if not (np.isfinite(f0[0]) and np.isfinite(v0[0]) and np.isfinite(gdw[0]) and np.all(np.isfinite(wr))):
+                return w, lx, lg, float(f0[0]), False, "Non_Finite_Step", it
+            if np.isfinite(f1[0]) and np.isfinite(v1[0]) and du[0] <= self.tol and pr[0] <= self.tol and \
+                    prx[0] <= self.accept and comp[0] <= self.accept:
                 return wr, lxr, lgr, float(f1[0]), True, "Solve_Succeeded", it
             rho = max(rho, 1.1 * float(np.max(np.abs(lgr), initial=0.0)))
             phi0, slope = f0[0] + rho * v0[0], gdw[0] - rho * v0[0]
@@ -235,7 +238,7 @@ class EliminatedSQP:
             while not (np.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(slope, 0.0)):
                 alpha *= 0.5
                 if alpha < MIN_STEP:
-                    return wr, lxr, lgr, float(f1[0]), False, "Search_Direction_Becomes_Too_Small", it
+                    return w, lx, lg, float(f0[0]), False, "Search_Direction_Becomes_Too_Small", it
                 np.add(w, alpha * (wr - w), out=self.m_args[0])
                 self.merit()
                 phi = self.m_res[0][0] + rho * self.m_res[1][0]
@@ -245,7 +248,14 @@ class EliminatedSQP:
                 w += alpha * (wr - w)
                 lx += alpha * (lxr - lx)
                 lg += alpha * (lgr - lg)
-        return wr, lxr, lgr, float(f1[0]), False, "Maximum_Iterations_Exceeded", self.max_iter
+        return w, lx, lg, float(f0[0]), False, "Maximum_Iterations_Exceeded", self.max_iter
+
+
+def _violation(g, lb, ub):
+    """The l1 norm of the rows' violation, NaN where a row is NaN: max(d, 0) as (|d| + d)/2, since CasADi's fmax
+    drops a NaN (a trial point whose model evaluates to NaN would look feasible) and simplifies 0 * NaN away."""
+    lo, hi = lb - g, g - ub
+    return ca.sum1(ca.fabs(lo) + lo + ca.fabs(hi) + hi) / 2
 
 
 def _active(lam, v, lb, ub, sided, tol: float = 1e-6):

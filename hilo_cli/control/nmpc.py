@@ -282,7 +282,8 @@ class NMPC(ControllerKind):
         return w, lw, lg, f, ok, status, iters
 
     def _solve_esqp(self, xc: np.ndarray, t: float, z0: np.ndarray):
-        if self.prev is None and self.plan.note == "cold steps by IPOPT":
+        if (self.prev is None or not self.warm_start) and self.plan.note == "cold steps by IPOPT":
+            self._ipopt_ran = True  # its failure is IPOPT's own: no second IPOPT solve of the same start
             return self._solve_fallback(xc, t, z0, "a cold step of this size", failed=False)
         w0, lw0, lg0 = self._guess(xc, z0)
         p = self.tr.parameters(xc, self.model.p_values, t, self.u_prev)
@@ -325,8 +326,9 @@ class NMPC(ControllerKind):
         start = time.perf_counter()
         run = self._solve_qp if self.qp is not None else self._solve_esqp if self.esqp is not None else \
             self._solve_compiled if self._compiled is not None else self._solve_nlp
+        self._ipopt_ran = False
         w, lw, lg, f, ok, status, iters = run(xc, t, z0)
-        mode, fell_back = self.mode, not ok and self._fallback is not None
+        mode, fell_back = self.mode, not ok and self._fallback is not None and not self._ipopt_ran
         if fell_back:
             w, lw, lg, f, ok, status, iters = self._solve_fallback(xc, t, z0, status)
         elapsed = time.perf_counter() - start
