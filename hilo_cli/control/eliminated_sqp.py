@@ -75,9 +75,7 @@ def interval_groups(tr: Transcription) -> tuple[list[tuple[np.ndarray, np.ndarra
         return [], "a collocation value has a bound"
     if not all(tr.lbg[i] == tr.ubg[i] for _, r in groups for i in r):
         return [], "a collocation row is not an equality"
-    jac = ca.Function("g_jacobian", [tr.nlp["x"], tr.nlp["p"]], [ca.jacobian(tr.nlp["g"], tr.nlp["x"])])
-    sp = jac.sparsity_out(0)
-    csc = sp.get_ccs()
+    csc = ca.jacobian_sparsity(tr.nlp["g"], tr.nlp["x"]).get_ccs()
     colptr, rowind = np.array(csc[0]), np.array(csc[1])
     owner = np.full(len(tr.w.labels), -1)
     for gi, (v, _) in enumerate(groups):

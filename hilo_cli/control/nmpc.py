@@ -49,7 +49,8 @@ class NMPC(ControllerKind):
         # solver auto on an NLP that is a QP: its condensed QP (control/nlp_qp.py), else the mode of
         # control/solver_auto.py (None when the spec pins a solver)
         self.qp = qp_route(model, tr, model.p_values)[0] if auto and sqp and compile_step_function else None
-        groups = interval_groups(tr)[0] if auto and sqp and not self.qp else []  # collocation values to eliminate
+        # collocation values to eliminate (only a compiled run eliminates them: check() never compiles)
+        groups = interval_groups(tr)[0] if auto and sqp and not self.qp and compile_step_function else []
         reduced = len(tr.w.labels) - sum(len(v) for v, _ in groups) if groups else None
         self.plan = plan = Plan("qp", False, "", 0, "multiple shooting", self.qp.label) if self.qp else \
             auto_plan(ctrl, model, steps, len(tr.w.labels), reduced) if auto else None
@@ -60,7 +61,7 @@ class NMPC(ControllerKind):
         if self.plant_nx < model.nx and not ctrl.solver.real_time_iteration:
             # path following: the path variable's guess is not shifted (ocp/path_following.py says why)
             self._w_shift = hold_path_variable(tr.w.labels, self._w_shift, self.plant_nx)
-        self.esqp = None
+        self.esqp, self._ipopt_cold = None, False  # _ipopt_cold: IPOPT solves the cold steps (a large NLP)
         if plan is not None and plan.name == "sqpmethod":  # a collocation NLP: its values leave the QPs
             self.esqp, plan = self._eliminated(tr, plan, groups, compile_step_function)
             self.plan = plan
@@ -103,9 +104,11 @@ class NMPC(ControllerKind):
         # above qrqp's size for a cold start, IPOPT solves the first step (robust CSTR: 0.18 s against 2.4)
         cold = len(tr.w.labels) > solver_auto.MAX_SQP_VARIABLES
         try:
+            self._ipopt_cold = cold
             return EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, True), \
                 Plan("esqp", True, "none", plan.max_iter, plan.shooting, "cold steps by IPOPT" if cold else plan.note)
         except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
+            self._ipopt_cold = False
             why = f"compiling failed: {str(e).strip().splitlines()[0][:120]}"
             # uncompiled, an NLP of this size is IPOPT's (control/solver_auto.py's limit)
             return None, Plan("ipopt", False, "", plan.max_iter, plan.shooting, why) if cold else \
@@ -282,7 +285,7 @@ class NMPC(ControllerKind):
         return w, lw, lg, f, ok, status, iters
 
     def _solve_esqp(self, xc: np.ndarray, t: float, z0: np.ndarray):
-        if (self.prev is None or not self.warm_start) and self.plan.note == "cold steps by IPOPT":
+        if (self.prev is None or not self.warm_start) and self._ipopt_cold:
             self._ipopt_ran = True  # its failure is IPOPT's own: no second IPOPT solve of the same start
             return self._solve_fallback(xc, t, z0, "a cold step of this size", failed=False)
         w0, lw0, lg0 = self._guess(xc, z0)
