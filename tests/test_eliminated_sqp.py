@@ -4,12 +4,16 @@ tight tolerance, on the bike (Legendre), the CSTR (Radau, rate terms through inp
 variables) and the tank DAE (algebraic values among the collocation values); its line search; which NLPs it
 takes; and the compiled closed loop of the bike set point against IPOPT's."""
 
+import subprocess
+
 import casadi as ca
 import numpy as np
 import pytest
 
 import hilo_cli.control.eliminated_sqp as esqp
+from hilo_cli.control import condensed_qp, reduced_qp
 from hilo_cli.control.qp_options import qp_options
+from hilo_cli.embedded.toolchain import c_compiler
 from hilo_cli.loop.closed_loop import run_closed_loop
 from hilo_cli.loop.problem import load_problem
 from hilo_cli.ocp.transcription import Transcription
@@ -55,7 +59,12 @@ def test_the_intervals_of_a_collocation_nlp_and_the_nlps_it_refuses():
     assert esqp.interval_groups(Transcription(m, p.objective, p.spec.controller))[0] == []  # x_0 a variable
 
 
-def test_its_steps_are_the_full_space_sqp_steps():
+@pytest.mark.parametrize("route", ["condensed", "qrqp, unrolled", "qrqp, MX products"])
+def test_its_steps_are_the_full_space_sqp_steps(route, monkeypatch):
+    if route != "condensed":  # control/condensed_qp.py's route off; control/reduced_qp.py's MX form
+        monkeypatch.setattr(condensed_qp, "MAX_CONDENSED", 0)
+    if route == "qrqp, MX products":
+        monkeypatch.setattr(reduced_qp, "UNROLLED", 0)
     m, tr = nlp_of("bike_setpoint")
     w0, p = start(m, tr, [0.5, 0.2, 0.3, 0.1])
     ref = ca.nlpsol("sqp", "sqpmethod", tr.nlp, {
@@ -64,6 +73,7 @@ def test_its_steps_are_the_full_space_sqp_steps():
         "tol_du": 1e-10, "max_iter": 1})  # one full-space step from the same start
     step = ref(x0=w0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
     es = eliminated(tr)
+    assert (es.dense is not None) == (route == "condensed")
     es.max_iter = 1
     w1 = es.solve(w0, np.zeros(len(w0)), np.zeros(len(tr.lbg)), p)[0]
     assert np.max(np.abs(w1 - np.array(step["x"]).ravel())) <= 1e-9
@@ -76,8 +86,12 @@ def test_its_steps_are_the_full_space_sqp_steps():
     assert np.max(np.abs(lx - lxr)) <= 1e-6 * max(1.0, np.max(np.abs(lxr)))
 
 
-@pytest.mark.parametrize("name, x0", [("cstr_nominal", [0.8, 0.5, 139.0, 135.0]), ("tank_dae", None)])
-def test_rates_soft_rows_scaling_and_algebraic_values(name, x0):
+@pytest.mark.parametrize("name, x0, unrolled", [("cstr_nominal", [0.8, 0.5, 139.0, 135.0], True),
+                                               ("cstr_nominal", [0.8, 0.5, 139.0, 135.0], False),
+                                               ("tank_dae", None, True)])
+def test_rates_soft_rows_scaling_and_algebraic_values(name, x0, unrolled, monkeypatch):
+    if not unrolled:
+        monkeypatch.setattr(reduced_qp, "UNROLLED", 0)
     m, tr = nlp_of(name)
     assert {"uc", "spath"} <= {kind for _, kind, _ in tr.w.labels} if name == "cstr_nominal" else m.nz > 0
     w0, p = start(m, tr, x0)
@@ -89,32 +103,48 @@ def test_rates_soft_rows_scaling_and_algebraic_values(name, x0):
     assert np.max(np.abs(lg - lgr)) <= 1e-5 * max(1.0, np.max(np.abs(lgr)))
 
 
-def test_the_line_search_keeps_a_far_start_from_diverging(monkeypatch):
+def test_the_line_search_brings_far_starts_home_that_full_steps_do_not(monkeypatch):
+    """From 12 starts 30% off the initial guess the solution is IPOPT's from 6 (the line search) against 5
+    (full steps); which starts these are moves with the last digits of the linear algebra, so the test asks
+    that the line search reaches IPOPT's solution from a start that full steps do not, and that every start
+    either ends there, ends at a KKT point the method reports, or fails as a failure."""
     m, tr = nlp_of("cstr_nominal")
     w0, p = start(m, tr)
-    rng = np.random.default_rng(1)
-    for _ in range(3):  # the fourth of these disturbed starts: full steps diverge from it
-        rng.standard_normal(len(w0))
-    w0 = np.clip(w0 * (1 + 0.3 * rng.standard_normal(len(w0))), tr.lbw, tr.ubw)
-    zeros = (np.zeros(len(w0)), np.zeros(len(tr.lbg)))
-    w, _, _, f, ok, status, _ = eliminated(tr, 1e-8).solve(w0, *zeros, p)
     wr, _, _ = ipopt(tr, tr.initial_guess(m.x0, m.z0), p)
-    assert ok and np.max(np.abs(w - wr) / np.maximum(np.abs(wr), 1.0)) <= 1e-6
+    rng = np.random.default_rng(1)
+    starts = [np.clip(w0 * (1 + 0.3 * rng.standard_normal(len(w0))), tr.lbw, tr.ubw) for _ in range(12)]
+    zeros = (np.zeros(len(w0)), np.zeros(len(tr.lbg)))
+    e = eliminated(tr, 1e-8)
+
+    def home():
+        out = []
+        for w_start in starts:
+            w, _, _, f, ok, status, _ = e.solve(w_start, *zeros, p)
+            assert ok == (status == "Solve_Succeeded")
+            out.append(ok and np.max(np.abs(w - wr) / np.maximum(np.abs(wr), 1.0)) <= 1e-6)
+        return np.array(out)
+
+    searched = home()
     monkeypatch.setattr(esqp, "ARMIJO", -np.inf)  # every full step accepted
-    assert not eliminated(tr, 1e-8).solve(w0, *zeros, p)[4]
+    full = home()
+    assert np.any(searched & ~full)
 
 
-def test_a_large_nlps_linearization_is_compiled_without_optimization():
+def test_functions_are_marked_for_their_optimization_level(tmp_path):
     x = ca.SX.sym("x")
     cg = ca.CodeGenerator("probe.c", {"with_header": False})
     cg.add(ca.Function("hilo_lin", [x], [ca.sin(x)]))
     cg.add(ca.Function("other", [x], [ca.cos(x)]))
     source = cg.dump()
-    marked = esqp._unoptimized(source, "hilo_lin")
+    marked = esqp._optimized(source, {"hilo_lin": "HILO_NO_OPT", "other": "HILO_O1", "missing": "HILO_O1"})
     head = marked.index("/* hilo_lin:(")
     assert marked.count("HILO_NO_OPT static int") == 1 and marked.index("HILO_NO_OPT static int") > head
-    assert marked.index("HILO_NO_OPT static int") < marked.index("/* other:(")
-    assert esqp._unoptimized(source, "missing") == source
+    assert marked.index("HILO_NO_OPT static int") < marked.index("/* other:(") < marked.index("HILO_O1 static int")
+    assert marked.index("#define HILO_O1") < marked.index("#include")  # defined before any use
+    (tmp_path / "probe.c").write_text(marked)  # and it compiles, the attributes known
+    run = subprocess.run([*c_compiler(), "-O3", "-Werror=attributes", "-c", str(tmp_path / "probe.c"), "-o",
+                          str(tmp_path / "probe.o")], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
 
 
 def test_ipopts_multipliers_of_inactive_constraints_are_dropped_before_a_warm_sqp_step():

@@ -136,12 +136,13 @@ def test_the_bike_set_point_compiles_once_and_runs_faster_than_ipopt(tmp_path, m
     assert second["setup_time_s"] < first["setup_time_s"]
     ipopt, _ = run_cli(tmp_path, "bike_setpoint", "controller.solver.name=ipopt", out="c")
     for s in (first, second):
-        assert s["solver_mode"] == "SQP compiled, collocation values eliminated (multiple shooting)"
+        assert s["solver_mode"] == "SQP compiled, collocation values eliminated (multiple shooting; states " \
+                                   "condensed, QPs by DAQP, by qrqp where it fails)"
         assert s["fallbacks"] == 0
         assert abs(s["closed_loop_cost"] - ipopt["closed_loop_cost"]) <= 1e-6 * ipopt["closed_loop_cost"]
-    # measured 10.5x on the 2-core machine (0.34 against 3.6 ms; CasADi's sqpmethod compiled: 0.9 ms); 5x
-    # leaves room for a noisy CI runner
-    assert ipopt["solve_time_s"]["median"] >= 5 * second["solve_time_s"]["median"]
+    # measured 20x on the 2-core machine (bench/nmpc_peers.py: 0.18 against 3.6 ms; CasADi's sqpmethod compiled:
+    # 0.9 ms); 8x leaves room for a noisy CI runner
+    assert ipopt["solve_time_s"]["median"] >= 8 * second["solve_time_s"]["median"]
 
 
 @pytest.mark.parametrize("name, large", [("cstr_nominal", False), ("tank_dae", False), ("cstr_nominal", True)])

@@ -43,7 +43,12 @@ def kkt_residuals(tr: Transcription) -> ca.Function:
 
 def kkt_terms(tr: Transcription, x, g, grad, jac, lam_x, lam_g):
     """The four residuals of kkt_residuals from the point's constraint values, gradient and Jacobian."""
-    grad = grad + ca.mtimes(jac.T, lam_g) + lam_x
+    return kkt_of_lagrangian(tr, x, g, grad + ca.mtimes(jac.T, lam_g), lam_x, lam_g)
+
+
+def kkt_of_lagrangian(tr: Transcription, x, g, grad_lag, lam_x, lam_g):
+    """The same from the gradient of f + lam_g' g in place of grad f and the Jacobian."""
+    grad = grad_lag + lam_x
     lbg, ubg = np.clip(tr.lbg, -BIG, BIG), np.clip(tr.ubg, -BIG, BIG)
     lbw, ubw = np.clip(tr.lbw, -BIG, BIG), np.clip(tr.ubw, -BIG, BIG)
     viol_g = ca.vertcat(lbg - g, g - ubg, 0)

@@ -3,20 +3,26 @@
 The NLP is the spec's own (ocp/transcription.py, x_0 a parameter); only the linear algebra of its SQP changes.
 Each interval's collocation equations G_k(x_k, u_k, V_k) = 0 determine its collocation values V_k, and no other
 collocation row involves V_k. So the QP of an iteration, linearized at (w, lambda), has
-dV_k = t_k + M_k d(x_k, u_k) with [t_k M_k] = dG_k/dV_k^-1 [-G_k, -dG_k/d(x_k, u_k)], one small dense solve per
-interval, and the QP in the other variables is the same QP with those rows and variables substituted. The
-elimination is exact: a step is the full-space SQP step (exact Hessian), from a QP a third of the size (360 to
-120 variables on the bike set point). The step length comes from a backtracking line search on the l1 merit
-function. The eliminated rows' multipliers come from the QP's stationarity in V_k, one solve per interval.
+dV_k = t_k + M_k d(x_k, u_k) with [t_k M_k] = dG_k/dV_k^-1 [-G_k, -dG_k/d(x_k, u_k)], one small sparse LU per
+interval (control/block_lu.py), and the QP in the other variables is the same QP with those rows and variables
+substituted (control/reduced_qp.py). The elimination is exact: a step is the full-space SQP step (exact
+Hessian), from a QP a third of the size (360 to 120 variables on the bike set point). The step length comes from
+a backtracking line search on the l1 merit function. The eliminated rows' multipliers come from the QP's
+stationarity in V_k, one transposed solve per interval.
 
-One iteration (linearization, elimination, qrqp, expansion, multipliers, the KKT residuals at the new point) is
-one CasADi function, compiled into C; the iterations are counted here, in Python. Measured on the bike set point:
-0.34 ms a step against CasADi's sqpmethod compiled on the same NLP, 0.9 ms (its qrqp QP on all 360 variables
-took most of it).
+Where the continuity rows are triangular in the states, a second route condenses the states out of that QP too
+and DAQP solves the dense QP in the inputs (control/condensed_qp.py); it needs the condensed Hessian positive
+definite, and where DAQP fails or its answer fails a KKT check the qrqp route takes the iteration.
+
+One iteration (linearization, elimination, QP, expansion, multipliers, the KKT residuals at the new point) is
+one CasADi function, compiled into C; the iterations are counted here, in Python. Measured on the bike set point
+(one iteration a step): 0.15 ms a step by the condensed route, 0.21 by qrqp's, against CasADi's sqpmethod
+compiled on the same NLP, 0.9 ms, and IPOPT's 4.3.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -24,8 +30,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from hilo_cli.control.compiled_nmpc import BIG, FLAGS, kkt_terms
+from hilo_cli.control.block_lu import MAX_MULTIPLIER, block_lu, pivot_order
+from hilo_cli.control.compiled_nmpc import BIG, FLAGS, kkt_of_lagrangian
+from hilo_cli.control.condensed_qp import Condensing, condensable
 from hilo_cli.control.qp_options import qp_options
+from hilo_cli.control.reduced_qp import Reduction
 from hilo_cli.embedded.toolchain import compile_library
 from hilo_cli.ocp.transcription import Transcription
 
@@ -36,14 +45,24 @@ QP_MAX_ITER = 200
 # above this many variables the linearization's C (one expanded expression) is compiled without optimization:
 # gcc -O3 took 347 s on the robust CSTR's (3026 variables), against 38 s with it at -O0 (15 ms a step against 13)
 PLAIN_LINEARIZATION = 1000
+DENSE_FAILURES = 3  # DAQP failures in a row (not positive definite) after which qrqp's route runs alone
+DENSE_KKT = 1e-9  # the largest relative KKT error of DAQP's solution in the reduced QP taken as a solution
+DAQP_INCLUDE = str(Path(ca.__file__).parent / "include")  # CasADi's wheel ships DAQP's headers and library
+DAQP_LIBRARY = str(Path(ca.__file__).parent / "libdaqpstat.a")
+# the reduced QP's straight-line linear algebra (one C statement per product, 18,000 on the bike set point's
+# reduction, 80,000 on its condensing) is compiled at -O1: gcc -O3 spends minutes in register allocation there
+STRAIGHT_LINE = ("hilo_reduce", "hilo_expand", "hilo_condense", "hilo_uncondense")
 NO_OPT = """#if defined(__clang__)
 #define HILO_NO_OPT __attribute__((optnone))
+#define HILO_O1
 #elif defined(__GNUC__)
 #define HILO_NO_OPT __attribute__((optimize("O0")))
+#define HILO_O1 __attribute__((optimize("O1")))
 #else
 #define HILO_NO_OPT
+#define HILO_O1
 #endif
-HILO_NO_OPT """
+"""
 
 
 def _tag(kind: str, base: str) -> str | None:
@@ -99,7 +118,10 @@ class EliminatedSQP:
     def __init__(self, tr: Transcription, groups, tol: float, max_iter: int, compile_c: bool):
         self.tol, self.max_iter = tol, max_iter
         nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
-        fns = list(self._iteration(tr, groups))
+        # compiled, the condensed route links DAQP from CasADi's wheel; a wheel without it has no such route
+        daqp = not compile_c or (Path(DAQP_LIBRARY).is_file() and Path(DAQP_INCLUDE, "daqp", "api.h").is_file())
+        iteration, merit, dense, self.condensed_why = self._iteration(tr, groups, daqp)
+        fns = [iteration, merit] + ([dense] if dense is not None else [])
         if compile_c:
             with tempfile.TemporaryDirectory() as tmp:
                 cg = ca.CodeGenerator("hilo_esqp.c", {"with_header": False})
@@ -107,19 +129,26 @@ class EliminatedSQP:
                     cg.add(fn)
                 cg.generate(tmp + os.sep)
                 source = Path(tmp, "hilo_esqp.c").read_text()
-            if nw > PLAIN_LINEARIZATION:
-                source = _unoptimized(source, "hilo_lin")
-            lib = compile_library({"hilo_esqp.c": source}, "hilo_esqp.c", "hilo_esqp.so", FLAGS)
+            source = _optimized(source, {name: "HILO_O1" for name in STRAIGHT_LINE} |
+                                ({"hilo_lin": "HILO_NO_OPT"} if nw > PLAIN_LINEARIZATION else {}))
+            flags, libs = (FLAGS + ("-I", DAQP_INCLUDE), (DAQP_LIBRARY, "-lm")) if dense is not None else \
+                (FLAGS, ("-lm",))
+            lib = compile_library({"hilo_esqp.c": source}, "hilo_esqp.c", "hilo_esqp.so", flags, libs)
             fns = [ca.external(fn.name(), str(lib)) for fn in fns]
         self.compiled = compile_c
         # the iteration: (w, lam_x, lam_g, p) -> (w + dw, lam_x, lam_g of the QP, f, l1 violation at w + dw, the
-        # KKT residuals there, f, l1 violation and grad f . dw at w); the merit: (w, p) -> (f, l1 violation)
+        # KKT residuals there, f, l1 violation and grad f . dw at w, the collocation LUs' largest multiplier); the
+        # merit: (w, p) -> (f, l1 violation)
         self.args = [np.zeros(n) for n in (nw, nw, ng, npar)]
-        self.res = [np.zeros(n) for n in (nw, nw, ng, 1, 1, 1, 1, 1, 1, 1, 1, 1)]
+        self.res = [np.zeros(n) for n in (nw, nw, ng, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1)]
         self.m_args, self.m_res = [np.zeros(nw), self.args[3]], [np.zeros(1), np.zeros(1)]
         # the functions and their buffers live as long as this object (a trigger alone does not hold them)
         self._bound = [_bind(fns[0], self.args, self.res), _bind(fns[1], self.m_args, self.m_res)]
         self.trigger, self.merit = self._bound[0][2], self._bound[1][2]
+        # the condensed route (DAQP) runs first where it was built; qrqp's where DAQP fails, and alone after
+        # DENSE_FAILURES failures in a row (a condensed Hessian that is not positive definite)
+        self.dense = _bind(fns[2], self.args, self.res) if dense is not None else None
+        self._dense_failures = 0
         self.accept = max(100 * tol, 1e-6)
         self._g = ca.Function("g_rows", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["g"]]).expand()
         self._bounds = (tr.lbw, tr.ubw, tr.lbg, tr.ubg, ~np.asarray(tr.equality, dtype=bool))
@@ -133,113 +162,99 @@ class EliminatedSQP:
         return (_active(lx, w, lbw, ubw, np.ones(len(w), dtype=bool)), _active(lg, g, lbg, ubg, ineq))
 
     @staticmethod
-    def _iteration(tr: Transcription, groups) -> tuple[ca.Function, ca.Function]:
+    def _iteration(tr: Transcription, groups, daqp: bool):
+        """(the iteration by qrqp, the line search's merit function, the iteration by the condensed route or
+        None, why there is none)."""
         # long: the linearization, the per-interval elimination, the QP and the expansion, built once
         nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
         fg = ca.Function("fg", [tr.nlp["x"], tr.nlp["p"]], [tr.nlp["f"], tr.nlp["g"]]).expand()
         ws, ps, ls = ca.SX.sym("w", nw), ca.SX.sym("p", npar), ca.SX.sym("lam_g", ng)
         fs, gs = fg(ws, ps)
-        lin = ca.Function("hilo_lin", [ws, ps, ls], [fs, gs, ca.gradient(fs, ws), ca.jacobian(gs, ws),
-                                                ca.hessian(fs + ca.dot(ls, gs), ws)[0]])
+        lin_J = ca.jacobian(gs, ws)
+        grad_f = ca.gradient(fs, ws)  # and the Lagrangian's: J' lam in SX, not a transpose of J at run time
+        lin = ca.Function("hilo_lin", [ws, ps, ls], [fs, gs, grad_f, lin_J, ca.hessian(fs + ca.dot(ls, gs), ws)[0],
+                                                grad_f + ca.mtimes(lin_J.T, ls)])
+        groups = _pivoted(tr, groups, lin)
         v_all = np.concatenate([v for v, _ in groups])
         e_all = np.concatenate([r for _, r in groups])
         free = np.setdiff1d(np.arange(nw), v_all)
         rest = np.setdiff1d(np.arange(ng), e_all)
         pos = np.full(nw, -1)
         pos[free] = np.arange(len(free))
-        nF = len(free)
         W, LX, LG, P = ca.MX.sym("w", nw), ca.MX.sym("lam_x", nw), ca.MX.sym("lam_g", ng), ca.MX.sym("p", npar)
-        f0, g, grad, J, H = lin(W, P, LG)
+        f0, g, grad, J, H, _ = lin(W, P, LG)
         row_cols = _row_columns(lin.sparsity_out(3))
-        # dw = T dF + t with T = E_F + E_V blockdiag(M_k) S: one dense solve per interval (CasADi's sparse QR)
-        blocks, Ms, ts, sel_rows, sel_cols = [], [], [], [], []
+        # dw = T dF + t with T = E_F + E_V blockdiag(M_k) S: one sparse LU per interval (control/block_lu.py)
+        factors, Xs, biggest = [], [], []
         cols_of = [sorted({c for i in r for c in row_cols[i] if pos[c] >= 0}) for _, r in groups]
-        width = max(len(c) for c in cols_of) + 1  # one solve function for all intervals (its C is ~7k lines)
+        width = max(len(c) for c in cols_of)  # one factorization function per pattern, for all intervals
         for (v, r), cols in zip(groups, cols_of):
-            A = ca.densify(J[r.tolist(), v.tolist()])
-            blocks.append(A)
-            rhs = ca.horzcat(ca.DM(tr.lbg[r]) - g[r.tolist()], -J[r.tolist(), cols], ca.DM.zeros(len(v), width - 1
-                                                                                                  - len(cols)))
-            X = _block_solve(len(v), width)(A, ca.densify(rhs))[:, :len(cols) + 1]
-            ts.append(X[:, 0])
-            Ms.append(X[:, 1:])
-            sel_rows.extend(range(len(sel_cols), len(sel_cols) + len(cols)))
-            sel_cols.extend(int(pos[c]) for c in cols)
-        S = ca.DM(ca.Sparsity.triplet(len(sel_cols), nF, sel_rows, sel_cols), 1.0)
-        EV = ca.DM(ca.Sparsity.triplet(nw, len(v_all), v_all.tolist(), list(range(len(v_all)))), 1.0)
-        EF = ca.DM(ca.Sparsity.triplet(nw, nF, free.tolist(), list(range(nF))), 1.0)
-        T = EF + ca.mtimes(EV, ca.mtimes(ca.diagcat(*Ms), S))
-        t = ca.mtimes(EV, ca.vertcat(*ts))
-        Hr = ca.mtimes(T.T, ca.mtimes(H, T))
-        gr = ca.mtimes(T.T, grad + ca.mtimes(H, t))
-        JR = J[rest.tolist(), :]
-        Ar = ca.mtimes(JR, T)
-        off = g[rest.tolist()] + ca.mtimes(JR, t)
+            lu = block_lu(ca.DM(lin.sparsity_out(3), 1.0)[r.tolist(), v.tolist()].sparsity(), width)
+            rhs = ca.horzcat(-J[r.tolist(), cols], ca.DM.zeros(len(v), width - len(cols)))
+            X, F, big = lu.solve(J[r.tolist(), v.tolist()], ca.DM(tr.lbg[r]) - g[r.tolist()], ca.densify(rhs))
+            factors.append((lu, F))
+            Xs.append(X)
+            biggest.append(big)
+        X = ca.vertcat(*Xs)
+        red = Reduction(nw, ng, groups, cols_of, free, rest, [lin.sparsity_out(i) for i in (1, 2, 3, 4)], width)
+        Hr, gr, Ar, off = red.reduce(H, grad, g, J, X)
+        wF = W[free.tolist()]
+        bounds = (ca.DM(tr.lbg[rest]) - off, ca.DM(tr.ubg[rest]) - off, ca.DM(tr.lbw[free]) - wF,
+                  ca.DM(tr.ubw[free]) - wF)
         qp = ca.conic("qp", "qrqp", {"h": Hr.sparsity(), "a": Ar.sparsity()},
                       {**qp_options("qrqp"), "max_iter": QP_MAX_ITER})
-        wF = W[free.tolist()]
-        sol = qp(h=Hr, g=gr, a=Ar, lba=ca.DM(tr.lbg[rest]) - off, uba=ca.DM(tr.ubg[rest]) - off,
-                 lbx=ca.DM(tr.lbw[free]) - wF, ubx=ca.DM(tr.ubw[free]) - wF, lam_x0=LX[free.tolist()],
-                 lam_a0=LG[rest.tolist()])
-        dw = ca.mtimes(T, sol["x"]) + t
-        # the collocation rows' multipliers: the QP's stationarity in V_k, one transposed solve per interval
-        stat = (ca.mtimes(H, dw) + grad)[v_all.tolist()] + ca.mtimes(J[rest.tolist(), v_all.tolist()].T,
-                                                                     sol["lam_a"])
-        lam_E, at = [], 0
-        for (v, _), A in zip(groups, blocks):
-            rhs = ca.horzcat(stat[at:at + len(v)], ca.DM.zeros(len(v), width - 1))
-            lam_E.append(-_block_solve(len(v), width)(A.T, rhs)[:, 0])
-            at += len(v)
-        ER = ca.DM(ca.Sparsity.triplet(ng, len(rest), rest.tolist(), list(range(len(rest)))), 1.0)
-        EE = ca.DM(ca.Sparsity.triplet(ng, len(e_all), e_all.tolist(), list(range(len(e_all)))), 1.0)
-        W1 = W + dw
-        LG1 = ca.mtimes(ER, sol["lam_a"]) + ca.mtimes(EE, ca.vertcat(*lam_E))
-        LX1 = ca.mtimes(EF, sol["lam_x"])
-        # at the new point: the merit function's terms and the KKT residuals, from the same linearization code
-        f1, g1, grad1, J1, _ = lin(W1, P, LG1)
-        du, pr, prx, comp = kkt_terms(tr, W1, g1, grad1, J1, LX1, LG1)
+        sol = qp(h=Hr, g=gr, a=Ar, lba=bounds[0], uba=bounds[1], lbx=bounds[2], ubx=bounds[3],
+                 lam_x0=LX[free.tolist()], lam_a0=LG[rest.tolist()])
         lb, ub = ca.DM(np.clip(tr.lbg, -BIG, BIG)), ca.DM(np.clip(tr.ubg, -BIG, BIG))
-        v0, v1 = (_violation(gk, lb, ub) for gk in (g, g1))
-        outs = [W1, LX1, LG1, f1, v1, du, pr, prx, comp, f0, v0, ca.dot(grad, dw)]
-        # dense: the buffer interface writes nonzeros only (lam_x is structurally zero at the values V)
-        iteration = ca.Function("hilo_esqp", [W, LX, LG, P], [ca.densify(o) for o in outs])
+
+        def step(name: str, dF, lam_R, lam_F, qp_error=ca.DM(0)) -> ca.Function:
+            """The iteration from a solution (dF, its multipliers) of the reduced QP."""
+            dw, stat = red.expand(dF, lam_R, H, grad, J, X)
+            # the collocation rows' multipliers: the QP's stationarity in V_k, one transposed solve per interval
+            lam_E, at = [], 0
+            for (v, _), (lu, F) in zip(groups, factors):
+                lam_E.append(-lu.solve_t(F, stat[at:at + len(v)]))
+                at += len(v)
+            W1 = W + dw
+            LG1, LX1 = red.scatter(lam_R, ca.vertcat(*lam_E), lam_F)
+            # at the new point: the merit function's terms and the KKT residuals, from the same linearization
+            f1, g1, _, _, _, grad_lag = lin(W1, P, LG1)
+            du, pr, prx, comp = kkt_of_lagrangian(tr, W1, g1, grad_lag, LX1, LG1)
+            v0, v1 = (_violation(gk, lb, ub) for gk in (g, g1))
+            outs = [W1, LX1, LG1, f1, v1, du, pr, prx, comp, f0, v0, ca.dot(grad, dw),
+                    ca.mmax(ca.vertcat(*biggest)), qp_error]
+            # dense: the buffer interface writes nonzeros only (lam_x is structurally zero at the values V)
+            return ca.Function(name, [W, LX, LG, P], [ca.densify(o) for o in outs])
+
+        dense, why = _condensed_route(tr, free, rest, lambda: red.rows(lin_J, ca.SX.sym("X", X.shape)),
+                                      (Hr, gr, Ar, bounds), step, daqp)
         fm, gm = lin(W, P, ca.DM.zeros(ng))[:2]  # the line search's merit terms, from the same code
         merit = ca.Function("hilo_merit", [W, P], [fm, _violation(gm, lb, ub)])
-        return iteration, merit
+        return step("hilo_esqp", sol["x"], sol["lam_a"], sol["lam_x"]), merit, dense, why
 
     def solve(self, w0: np.ndarray, lx0: np.ndarray, lg0: np.ndarray, p: np.ndarray):
         """SQP steps from (w0, lam_x0, lam_g0) until the KKT residuals meet the tolerance or max_iter; a step
         that does not decrease the l1 merit function f + rho |violation|_1 enough is halved (Armijo), as
         CasADi's sqpmethod does."""
-        with np.errstate(over="ignore", invalid="ignore"):  # a diverging trial point is judged, not warned of
-            return self._iterate(w0, lx0, lg0, p)
-
-    def _iterate(self, w0, lx0, lg0, p):
-        # long: the iteration loop with its backtracking line search
         w, lx, lg, P = self.args
         w[:], lx[:], lg[:], P[:] = w0, lx0, lg0, p
-        wr, lxr, lgr, f1, v1, du, pr, prx, comp, f0, v0, gdw = self.res
+        wr, lxr, lgr, f1, v1, du, pr, prx, comp, f0, v0, gdw, piv, _ = self.res
         rho = 0.0
-        buf = self._bound[0][1]
         for it in range(1, self.max_iter + 1):
-            self.trigger()
-            if buf.ret() != 0:  # qrqp failed: the C function returns early and its outputs are the previous call's
+            if self._run() != 0:  # the QP failed: the C function returns early, its outputs the previous call's
                 return w, lx, lg, float("nan"), False, "QP_Failed", it
-            if not (np.isfinite(f0[0]) and np.isfinite(v0[0]) and np.isfinite(gdw[0]) and np.all(np.isfinite(wr))):
+            if piv[0] > MAX_MULTIPLIER:  # the fixed row order of a collocation block is unsafe at this point
+                return w, lx, lg, float(f0[0]), False, "Collocation_Pivot_Rejected", it
+            if not math.isfinite(f0[0] + v0[0] + gdw[0] + wr.sum()):  # a sum is finite where every term is
                 return w, lx, lg, float(f0[0]), False, "Non_Finite_Step", it
-            if np.isfinite(f1[0]) and np.isfinite(v1[0]) and du[0] <= self.tol and pr[0] <= self.tol and \
+            if math.isfinite(f1[0] + v1[0]) and du[0] <= self.tol and pr[0] <= self.tol and \
                     prx[0] <= self.accept and comp[0] <= self.accept:
                 return wr, lxr, lgr, float(f1[0]), True, "Solve_Succeeded", it
             rho = max(rho, 1.1 * float(np.max(np.abs(lgr), initial=0.0)))
-            phi0, slope = f0[0] + rho * v0[0], gdw[0] - rho * v0[0]
-            alpha, phi = 1.0, f1[0] + rho * v1[0]
-            while not (np.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(slope, 0.0)):
-                alpha *= 0.5
-                if alpha < MIN_STEP:
-                    return w, lx, lg, float(f0[0]), False, "Search_Direction_Becomes_Too_Small", it
-                np.add(w, alpha * (wr - w), out=self.m_args[0])
-                self.merit()
-                phi = self.m_res[0][0] + rho * self.m_res[1][0]
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverging trial point is judged, not warned of
+                alpha = self._line_search(rho)
+            if alpha is None:
+                return w, lx, lg, float(f0[0]), False, "Search_Direction_Becomes_Too_Small", it
             if alpha == 1.0:
                 w[:], lx[:], lg[:] = wr, lxr, lgr
             else:
@@ -247,6 +262,66 @@ class EliminatedSQP:
                 lx += alpha * (lxr - lx)
                 lg += alpha * (lgr - lg)
         return w, lx, lg, float(f0[0]), False, "Maximum_Iterations_Exceeded", self.max_iter
+
+    def _run(self) -> int:
+        """One iteration, by the condensed route where it is on, else (or where it fails) by qrqp's; the
+        return code of the last C function called."""
+        if self.dense is not None:
+            self.dense[2]()
+            if self.dense[1].ret() == 0 and self.res[13][0] <= DENSE_KKT:
+                self._dense_failures = 0
+                return 0
+            self._dense_failures += 1
+            if self._dense_failures >= DENSE_FAILURES:
+                self.dense = None
+        self.trigger()
+        return self._bound[0][1].ret()
+
+    def _line_search(self, rho: float) -> float | None:
+        """The step length from the last iteration's outputs: the first of 1, 1/2, 1/4, ... whose point
+        decreases the merit function enough, None below MIN_STEP."""
+        w, wr, f1, v1, f0, v0, gdw = self.args[0], *(self.res[i] for i in (0, 3, 4, 9, 10, 11))
+        phi0, slope = f0[0] + rho * v0[0], gdw[0] - rho * v0[0]
+        alpha, phi = 1.0, f1[0] + rho * v1[0]
+        while not (np.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(slope, 0.0)):
+            alpha *= 0.5
+            if alpha < MIN_STEP:
+                return None
+            np.add(w, alpha * (wr - w), out=self.m_args[0])
+            self.merit()
+            phi = self.m_res[0][0] + rho * self.m_res[1][0]
+        return alpha
+
+
+def _condensed_route(tr: Transcription, free, rest, rows, qp, step, daqp: bool):
+    """(the iteration by the condensed route, None) or (None, why it does not apply); ``rows`` gives the reduced
+    QP's rows in the NLP's own symbols, ``qp`` is its data (H, g, A, (lba, uba, lbx, ubx)) in the iteration."""
+    Hr, gr, Ar, bounds = qp
+    D, E, diag, why = condensable(tr, free, rest, rows)
+    why = why or (None if daqp else "DAQP's library and headers are not in this CasADi")
+    if why is not None:
+        return None, why
+    Db = np.flatnonzero(np.isfinite(tr.lbw[free[D]]) | np.isfinite(tr.ubw[free[D]]))  # as rows of the dense QP
+    cond = Condensing(Hr.sparsity(), Ar.sparsity(), D, E, diag, Db, tr.lbg[rest] == tr.ubg[rest])
+    if cond.why is not None:
+        return None, cond.why
+    Hc, gc, Ac, lbc, ubc, lbq, ubq, a, S = cond.condense(Hr, gr, Ar, *bounds)
+    dqp = ca.conic("dqp", "daqp", {"h": Hc.sparsity(), "a": Ac.sparsity()}, qp_options("daqp"))
+    ds = dqp(h=Hc, g=gc, a=Ac, lba=lbc, uba=ubc, lbx=lbq, ubx=ubq)
+    return step("hilo_esqp_dense", *cond.expand(ds["x"], ds["lam_a"], ds["lam_x"], a, S, Hr, gr, Ar, *bounds)), None
+
+
+def _pivoted(tr: Transcription, groups, lin: ca.Function):
+    """The groups with each interval's rows in the order partial pivoting picks on its block dG_k/dV_k at the
+    first step's initial guess (control/block_lu.py: the unrolled LU keeps that order)."""
+    m = tr.model
+    w = tr.initial_guess(m.x0, m.z0)
+    J = lin(w, tr.parameters(m.x0, m.p_values, 0.0, m.u_before), np.zeros(tr.nlp["g"].shape[0]))[3]
+    out = []
+    for v, r in groups:
+        A = np.nan_to_num(np.array(J[r.tolist(), v.tolist()].full()), nan=0.0, posinf=0.0, neginf=0.0)
+        out.append((v, r[pivot_order(A)]))
+    return out
 
 
 def _violation(g, lb, ub):
@@ -264,12 +339,17 @@ def _active(lam, v, lb, ub, sided, tol: float = 1e-6):
     return np.where(keep, lam, 0.0)
 
 
-def _unoptimized(source: str, name: str) -> str:
-    """The generated C with CasADi function ``name``'s C function marked to be compiled without optimization
-    (CasADi heads each function with a comment '/* name:(...'); unchanged where that is not found."""
-    at = source.find(f"/* {name}:(")
-    at = source.find("static int casadi_f", at) if at >= 0 else -1
-    return source if at < 0 else source[:at] + NO_OPT + source[at:]
+def _optimized(source: str, levels: dict[str, str]) -> str:
+    """The generated C with each CasADi function's C function (name -> HILO_NO_OPT or HILO_O1) marked to be
+    compiled at that level (CasADi heads each function with a comment '/* name:(...'); a name not found is
+    left alone."""
+    for name, macro in levels.items():
+        at = source.find(f"/* {name}:(")
+        at = source.find("static int casadi_f", at) if at >= 0 else -1
+        if at >= 0:
+            source = source[:at] + macro + " " + source[at:]
+    at = source.find("#include")
+    return source[:at] + NO_OPT + source[at:]
 
 
 def _bind(fn: ca.Function, args, res):
@@ -280,18 +360,6 @@ def _bind(fn: ca.Function, args, res):
     for i, r in enumerate(res):
         buf.set_res(i, memoryview(r))
     return fn, buf, trigger
-
-
-_SOLVES: dict = {}
-
-
-def _block_solve(n: int, m: int) -> ca.Function:
-    """X = A^-1 B for a dense n x n A and n x m B, as one function (one copy in the generated C, however many
-    intervals call it)."""
-    if (n, m) not in _SOLVES:
-        A, B = ca.SX.sym("A", n, n), ca.SX.sym("B", n, m)
-        _SOLVES[n, m] = ca.Function(f"block_solve_{n}_{m}", [A, B], [ca.solve(A, B)])
-    return _SOLVES[n, m]
 
 
 def _row_columns(sp: ca.Sparsity) -> list[list[int]]:

@@ -105,8 +105,10 @@ class NMPC(ControllerKind):
         cold = len(tr.w.labels) > solver_auto.MAX_SQP_VARIABLES
         try:
             self._ipopt_cold = cold
-            return EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, True), \
-                Plan("esqp", True, "none", plan.max_iter, plan.shooting, "cold steps by IPOPT" if cold else plan.note)
+            es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, True)
+            note = "; ".join((["states condensed, QPs by DAQP, by qrqp where it fails"] if es.dense else []) +
+                             (["cold steps by IPOPT"] if cold else [plan.note] if plan.note else []))
+            return es, Plan("esqp", True, "none", plan.max_iter, plan.shooting, note)
         except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
             self._ipopt_cold = False
             why = f"compiling failed: {str(e).strip().splitlines()[0][:120]}"
