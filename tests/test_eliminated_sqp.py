@@ -59,11 +59,11 @@ def test_the_intervals_of_a_collocation_nlp_and_the_nlps_it_refuses():
     assert esqp.interval_groups(Transcription(m, p.objective, p.spec.controller))[0] == []  # x_0 a variable
 
 
-@pytest.mark.parametrize("route", ["condensed", "qrqp, unrolled", "qrqp, MX products"])
+@pytest.mark.parametrize("route", ["condensed", "condensed, MX products", "qrqp, unrolled", "qrqp, MX products"])
 def test_its_steps_are_the_full_space_sqp_steps(route, monkeypatch):
-    if route != "condensed":  # control/condensed_qp.py's route off; control/reduced_qp.py's MX form
+    if not route.startswith("condensed"):  # control/condensed_qp.py's route off; control/reduced_qp.py's MX form
         monkeypatch.setattr(condensed_qp, "MAX_CONDENSED", 0)
-    if route == "qrqp, MX products":
+    if route.endswith("MX products"):
         monkeypatch.setattr(reduced_qp, "UNROLLED", 0)
     m, tr = nlp_of("bike_setpoint")
     w0, p = start(m, tr, [0.5, 0.2, 0.3, 0.1])
@@ -73,7 +73,7 @@ def test_its_steps_are_the_full_space_sqp_steps(route, monkeypatch):
         "tol_du": 1e-10, "max_iter": 1})  # one full-space step from the same start
     step = ref(x0=w0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
     es = eliminated(tr)
-    assert (es.dense is not None) == (route == "condensed")
+    assert (es.dense is not None) == route.startswith("condensed")
     es.max_iter = 1
     w1 = es.solve(w0, np.zeros(len(w0)), np.zeros(len(tr.lbg)), p)[0]
     assert np.max(np.abs(w1 - np.array(step["x"]).ravel())) <= 1e-9

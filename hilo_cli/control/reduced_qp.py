@@ -36,8 +36,10 @@ class Reduction:
         self._build(ca.SX, nw, ng, groups, cols_of, free, rest, sparsity, width)
         self.size = self.reduce.n_instructions() + self.expand.n_instructions()
         self.unrolled = self.size <= UNROLLED
+        rows = self.rows  # in SX either way: condensed_qp.py reads its constant entries
         if not self.unrolled:
             self._build(ca.MX, nw, ng, groups, cols_of, free, rest, sparsity, width)
+            self.rows = rows
 
     def _build(self, kind, nw: int, ng: int, groups, cols_of, free: np.ndarray, rest: np.ndarray, sparsity,
                width: int) -> None:

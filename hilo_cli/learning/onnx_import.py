@@ -103,9 +103,9 @@ def _run(node, values: dict, budget: Budget, opset: int) -> None:
         outs = apply(node.op_type, budget, ins, at, opset)
     except OnnxError as e:
         raise OnnxError(f"{_label(node)}: {e.message}", e.hint or EXPORT_HINT) from None
-    # CasADi's SWIG wrappers raise NotImplementedError ("Wrong number or type of arguments") for operands a
+    # CasADi's SWIG wrappers raise a RuntimeError subclass ("Wrong number or type of arguments") for operands a
     # graph gives in shapes or types it cannot combine: a property of the file, reported at its node
-    except (ValueError, TypeError, KeyError, IndexError, RuntimeError, NotImplementedError) as e:
+    except (ValueError, TypeError, KeyError, IndexError, RuntimeError) as e:
         why = (str(e).strip().splitlines() or [type(e).__name__])[-1][:160]
         raise OnnxError(f"{_label(node)} cannot be rebuilt ({why})", hint=EXPORT_HINT) from None
     extra = [o for o in node.output[len(outs):] if o]

@@ -162,9 +162,10 @@ def _read_npz(full: Path, ref: DataRef) -> Table:
         _check_npz_sizes(full)
         with np.load(full, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    # zipfile raises NotImplementedError for a compression method it does not support (lzma-in-zip variants,
-    # deflate64): a file hilo cannot read, reported like any other unreadable archive
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError) as e:
+    # zipfile raises RuntimeError, or a subclass of it, for a compression method it does not support
+    # (lzma-in-zip variants, deflate64) and for an encrypted member: a file hilo cannot read, reported like any
+    # other unreadable archive
+    except (OSError, ValueError, EOFError, RuntimeError, zipfile.BadZipFile, zipfile.LargeZipFile) as e:
         raise _Bad(f"not a readable NPZ file ({str(e)[:200]})") from None
     if not arrays:
         raise _Bad("the archive holds no arrays")
