@@ -95,7 +95,7 @@ def test_what_is_not_a_qp_keeps_the_nlp_modes():
     bike = load_problem(PROBLEMS / "bike_setpoint.yaml", ["simulation.steps=2"])
     assert not linear_model(bike.controller_model)
     mpc = NMPC.from_problem(bike)
-    assert mpc.qp is None and mpc.mode.startswith("sqpmethod")
+    assert mpc.qp is None and mpc.mode.startswith("SQP uncompiled, collocation values eliminated")
     # a linear model tracking a reference that moves with t: the NLP depends on the time
     moving = problem_from_text(linear_spec("""  type: nmpc
   horizon: 5

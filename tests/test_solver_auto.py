@@ -83,9 +83,13 @@ def test_auto_picks_the_modes_it_says(monkeypatch):
     modes = {name: loop(name, steps=3)[1].infos[-1].mode for name in
              ("bike_setpoint", "min_time_double_integrator", "cstr_robust", "double_integrator_discrete",
               "soft_constraint_double_integrator")}
-    assert modes["bike_setpoint"].startswith("sqpmethod uncompiled (multiple shooting; not compiled: a run of 3")
+    # collocation NLPs: the SQP with the collocation values eliminated from its QPs, uncompiled in a short run
+    assert modes["bike_setpoint"] == "SQP uncompiled, collocation values eliminated (multiple shooting; states condensed, QPs by DAQP, by qrqp " \
+                                     "where it fails; not compiled: a run of 3 steps, under 100)"
     assert modes["min_time_double_integrator"].startswith("ipopt (free_dt")
-    assert modes["cstr_robust"].startswith("ipopt (") and "variables" in modes["cstr_robust"]
+    # the robust CSTR (STEPS: 8 steps): 3026 variables, 1586 after the elimination; its cold first step is IPOPT's
+    assert modes["cstr_robust"] == "SQP uncompiled, collocation values eliminated (multiple shooting; cold steps by IPOPT; not compiled: a run of " \
+                                   "8 steps, under 100)"
     # NLPs that are QPs (control/nlp_qp.py): the generated C solver, DAQP where slacks are free variables
     assert modes["double_integrator_discrete"].startswith("QP (generated C (dual active set, double); the NLP")
     assert modes["soft_constraint_double_integrator"].startswith("QP (condensed QP, daqp;")
@@ -174,8 +178,8 @@ def test_without_a_c_compiler_auto_runs_uncompiled_and_says_so(tmp_path, monkeyp
     monkeypatch.setenv("CC", "no-such-compiler-hilo")
     monkeypatch.delenv("HILO_COMPILE")
     summ, _ = run_cli(tmp_path, "bike_setpoint", "simulation.steps=100")
-    assert summ["success"] and summ["solver_mode"].startswith("sqpmethod uncompiled (multiple shooting; not "
-                                                              "compiled: no C compiler")
+    assert summ["success"] and summ["solver_mode"].startswith("SQP uncompiled, collocation values eliminated (multiple shooting; states condensed")
+    assert "not compiled: no C compiler ($CC is 'no-such-compiler-hilo'" in summ["solver_mode"]
     # an NLP that is a QP (control/nlp_qp.py) goes to DAQP on the condensed QP instead of the generated C
     summ, _ = run_cli(tmp_path, "double_integrator_discrete", "simulation.steps=100", out="qp")
     assert summ["success"] and summ["solver_mode"].startswith("QP (condensed QP, daqp;")

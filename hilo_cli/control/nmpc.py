@@ -49,7 +49,7 @@ class NMPC(ControllerKind):
         # solver auto on an NLP that is a QP: its condensed QP (control/nlp_qp.py), else the mode of
         # control/solver_auto.py (None when the spec pins a solver)
         self.qp = qp_route(model, tr, model.p_values)[0] if auto and sqp and compile_step_function else None
-        # collocation values to eliminate (only a compiled run eliminates them: check() never compiles)
+        # collocation values to eliminate (check() builds no solver: it leaves them)
         groups = interval_groups(tr)[0] if auto and sqp and not self.qp and compile_step_function else []
         reduced = len(tr.w.labels) - sum(len(v) for v, _ in groups) if groups else None
         self.plan = plan = Plan("qp", False, "", 0, "multiple shooting", self.qp.label) if self.qp else \
@@ -96,25 +96,25 @@ class NMPC(ControllerKind):
         self.reset()
 
     def _eliminated(self, tr: Transcription, plan: Plan, groups, compile_step_function: bool):
-        """auto's compiled SQP with the collocation values eliminated from its QPs (control/eliminated_sqp.py)
-        and its plan; (None, plan) where the NLP has no such values or the plan is uncompiled (CasADi's own
-        sqpmethod is faster than this iteration uncompiled: 1.4 against 2.4 ms on the bike set point)."""
-        if not groups or not (plan.compile and compile_step_function):
+        """auto's SQP with the collocation values eliminated from its QPs (control/eliminated_sqp.py), compiled
+        where the plan is, and its plan; (None, plan) where the NLP has no such values. Uncompiled it is faster
+        than CasADi's sqpmethod too (0.60 against 1.34 ms on the bike set point, 1.3 against 2.7 on the CSTR)."""
+        if not groups:
             return None, plan
         # above qrqp's size for a cold start, IPOPT solves the first step (robust CSTR: 0.18 s against 2.4)
-        cold = len(tr.w.labels) > solver_auto.MAX_SQP_VARIABLES
+        self._ipopt_cold = cold = len(tr.w.labels) > solver_auto.MAX_SQP_VARIABLES
         try:
-            self._ipopt_cold = cold
-            es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, True)
-            note = "; ".join((["states condensed, QPs by DAQP, by qrqp where it fails"] if es.dense else []) +
-                             (["cold steps by IPOPT"] if cold else [plan.note] if plan.note else []))
-            return es, Plan("esqp", True, "none", plan.max_iter, plan.shooting, note)
+            es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, plan.compile)
         except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
-            self._ipopt_cold = False
-            why = f"compiling failed: {str(e).strip().splitlines()[0][:120]}"
-            # uncompiled, an NLP of this size is IPOPT's (control/solver_auto.py's limit)
-            return None, Plan("ipopt", False, "", plan.max_iter, plan.shooting, why) if cold else \
-                plan.not_compiled(why)
+            plan = plan.not_compiled(f"compiling failed: {str(e).strip().splitlines()[0][:120]}")
+            try:
+                es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, False)
+            except RuntimeError:  # CasADi's own sqpmethod, or IPOPT above qrqp's size
+                self._ipopt_cold = False
+                return None, Plan("ipopt", False, "", plan.max_iter, plan.shooting, plan.note) if cold else plan
+        note = "; ".join((["states condensed, QPs by DAQP, by qrqp where it fails"] if es.dense else []) +
+                         (["cold steps by IPOPT"] if cold else []) + ([plan.note] if plan.note else []))
+        return es, Plan("esqp", plan.compile, "none", plan.max_iter, plan.shooting, note)
 
     def reset(self) -> None:
         """Forget the previous solution and the path variable: the next solve starts cold, as the first."""

@@ -3,11 +3,11 @@
 The mode (measured on the shipped problems, docs/control.md's table): CasADi's SQP method with qrqp, on the
 transcription and discretization the spec names (auto never changes the NLP, so a converged step solves the
 same problem IPOPT does), compiled into one C function when the run is long enough (``COMPILE_STEPS``) and a C
-compiler is found, else uncompiled. Compiled on a collocation NLP, each iteration's QP has the collocation
-values eliminated (control/eliminated_sqp.py: the same steps from a third of the QP). The QP's Hessian is the
-exact one with collocation (eigen-clipping it made qrqp fail on the bike set point) and eigen-clipped with
-explicit steps (the exact one failed on the cart-pole and the race car). Its iterations stop at
-``FAST_MAX_ITER``: a step that needs more, or whose point fails the KKT check, is solved again by IPOPT from
+compiler is found, else uncompiled. On a collocation NLP, compiled or not, each iteration's QP has the
+collocation values eliminated (control/eliminated_sqp.py: the same steps from a third of the QP). The QP's
+Hessian is the exact one with collocation (eigen-clipping it made qrqp fail on the bike set point) and
+eigen-clipped with explicit steps (the exact one failed on the cart-pole and the race car). Its iterations stop
+at ``FAST_MAX_ITER``: a step that needs more, or whose point fails the KKT check, is solved again by IPOPT from
 the same start (a fallback, counted in summary.json). When the fast mode fails ``DEMOTE_FAILURES`` times within
 ``DEMOTE_WINDOW`` of its steps, IPOPT runs the rest of the loop (the race car: the SQP method needs ~70
 iterations a step there). free_dt problems go to IPOPT at once (the SQP method failed the time-optimal double
@@ -29,8 +29,9 @@ FAST_MAX_ITER = 50  # the shipped problems' SQP steps took 1-10 iterations where
 DEMOTE_FAILURES, DEMOTE_WINDOW = 3, 10
 # qrqp refactors the whole KKT matrix: on the robust CSTR (~2900 variables) a cold step took 5 s against IPOPT's 0.1
 MAX_SQP_VARIABLES = 1500
-# the compiled elimination's QPs (control/eliminated_sqp.py): the robust CSTR's 3026 variables leave 1586, whose
-# warm steps took 13-15 ms against IPOPT's 65-85 (its cold first step goes to IPOPT: 2.4 s in qrqp)
+# the elimination's QPs (control/eliminated_sqp.py): the robust CSTR's 3026 variables leave 1586, whose warm
+# steps took 13-15 ms compiled and 17 uncompiled against IPOPT's 65-95 (its cold first step goes to IPOPT: 2.4 s
+# in qrqp)
 MAX_ESQP_VARIABLES = 2000
 
 
@@ -80,9 +81,8 @@ def plan(ctrl, model, steps: int | None, variables: int, reduced: int | None = N
     convexify = "none" if (single or colloc) else "eigen-clip"
     fast = _compiled(Plan("sqpmethod", True, convexify, min(s.max_iter, FAST_MAX_ITER), shooting), ctrl, model,
                      steps)
-    # the QP each iteration solves: the reduced one where the compiled elimination runs
-    size, limit = (reduced, MAX_ESQP_VARIABLES) if fast.compile and reduced is not None else \
-        (variables, MAX_SQP_VARIABLES)
+    # the QP each iteration solves: the reduced one where the elimination runs
+    size, limit = (reduced, MAX_ESQP_VARIABLES) if reduced is not None else (variables, MAX_SQP_VARIABLES)
     if size > limit:
         return Plan("ipopt", False, "", s.max_iter, shooting, f"{variables} variables: qrqp's QPs are slow there")
     return fast
