@@ -87,6 +87,9 @@ def test_auto_picks_the_modes_it_says(monkeypatch):
     assert modes["bike_setpoint"] == "SQP uncompiled, collocation values eliminated (multiple shooting; states condensed, QPs by DAQP, by qrqp " \
                                      "where it fails; not compiled: a run of 3 steps, under 100)"
     assert modes["min_time_double_integrator"].startswith("ipopt (free_dt")
+    # qpoases asked for: CasADi's sqpmethod with it (the eliminated SQP's QPs are qrqp's and DAQP's)
+    qpoases = loop("bike_setpoint", "controller.solver.qpsol=qpoases", steps=3)[1].infos[-1].mode
+    assert qpoases == "sqpmethod uncompiled (multiple shooting; not compiled: qpsol qpoases has no C)"
     # the robust CSTR (STEPS: 8 steps): 3026 variables, 1586 after the elimination; its cold first step is IPOPT's
     assert modes["cstr_robust"] == "SQP uncompiled, collocation values eliminated (multiple shooting; cold steps by IPOPT; not compiled: a run of " \
                                    "8 steps, under 100)"

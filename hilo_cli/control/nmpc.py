@@ -99,7 +99,7 @@ class NMPC(ControllerKind):
         """auto's SQP with the collocation values eliminated from its QPs (control/eliminated_sqp.py), compiled
         where the plan is, and its plan; (None, plan) where the NLP has no such values. Uncompiled it is faster
         than CasADi's sqpmethod too (0.60 against 1.34 ms on the bike set point, 1.3 against 2.7 on the CSTR)."""
-        if not groups:
+        if not groups or self.ctrl.solver.qpsol != "qrqp":  # its QPs are qrqp's and DAQP's
             return None, plan
         # above qrqp's size for a cold start, IPOPT solves the first step (robust CSTR: 0.18 s against 2.4)
         self._ipopt_cold = cold = len(tr.w.labels) > solver_auto.MAX_SQP_VARIABLES
