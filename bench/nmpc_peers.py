@@ -67,6 +67,8 @@ def peers(prob):
         "do-mpc collocation": lambda: tools.DoMpcTool(prob, "collocation"),
         "rockit ipopt": lambda: tools.RockitTool(prob, "ipopt"),
         "rockit fatrop": lambda: tools.RockitTool(prob, "fatrop"),
+        # path following: the path variable's plan shifted with the rest (the late local minimum)
+        "rockit fatrop, path variable shifted": lambda: tools.RockitTool(prob, "fatrop", shift_path=True),
     })
     return out
 
@@ -75,6 +77,14 @@ def path_distance(px, py):
     th = np.linspace(0, 2 * np.pi, 20001)
     cx, cy = 30 - 14 * np.cos(th), 30 - 16 * np.sin(th)
     return np.array([np.min(np.hypot(cx - a, cy - b)) for a, b in zip(px, py)])
+
+
+def common_steps(Xa, Xb, tol: float = 1e-6) -> int:
+    """The steps two closed loops share: those before the first state that differs by more than tol (relative
+    to the state's range along the loops)."""
+    scale = np.maximum(np.ptp(np.vstack([Xa, Xb]), axis=0), 1e-9)
+    apart = np.flatnonzero(np.max(np.abs(Xa - Xb) / scale, axis=1) > tol)
+    return int(apart[0]) if len(apart) else len(Xa)
 
 
 def run(prob, make):
@@ -104,7 +114,7 @@ def run(prob, make):
         quality = f"max dist {d[20:].max():.3f} m, end dist {np.hypot(X[-1, 0] - 16, X[-1, 1] - 30):.3f} m"
     its = [i for i in iters if i >= 0]
     known = ctrl.ok() is not None
-    return {"setup": setup, "median": statistics.median(times), "max": max(times),
+    return {"setup": setup, "median": statistics.median(times), "max": max(times), "X": X, "times": times,
             "iters": (sum(its) if its else None), "cost": cost, "viol": viol, "quality": quality,
             "failed": failed if known else None}
 
@@ -154,8 +164,15 @@ def main() -> None:
             best = min(hilo, key=lambda k: hilo[k]["median"])
             print(f"\n{label}: '{best}' is the fastest hilo configuration without a failed step; "
                   "peer median / its median:")
-            for k, v in others.items():
-                print(f"  {k:38s} {v['median'] / hilo[best]['median']:7.1f}x")
+            for k, v in others.items():  # the same closed loop: the same cost within 1e-3 relative
+                rel = abs(v["cost"] - hilo[best]["cost"]) / max(abs(hilo[best]["cost"]), 1e-12)
+                same = "same closed loop" if rel <= 1e-3 else "NOT the same closed loop"
+                print(f"  {k:38s} {v['median'] / hilo[best]['median']:7.1f}x   cost rel. {rel:.1e} ({same})")
+                n = common_steps(v["X"], hilo[best]["X"])
+                if rel > 1e-3 and n >= 10:  # where the loops part, the speed over the steps they share
+                    ratio = statistics.median(v["times"][:n]) / statistics.median(hilo[best]["times"][:n])
+                    print(f"  {'':38s} {ratio:7.1f}x"
+                          f"   over the first {n} steps, where both loops are the same (states within 1e-6)")
 
 
 if __name__ == "__main__":

@@ -161,7 +161,7 @@ def rockit_solver(ocp, solver: str) -> None:
 
 
 class RockitTool:
-    def __init__(self, prob: Problem, solver: str):
+    def __init__(self, prob: Problem, solver: str, shift_path: bool = False):
         from rockit import MultipleShooting, Ocp
 
         N, dt = prob.N, prob.dt
@@ -194,7 +194,7 @@ class RockitTool:
         self.nx = 5 if pathf else 4
         self.xs = np.tile(np.append(prob.x0, 0.0) if pathf else prob.x0, (N + 1, 1)).T
         self.us = np.zeros((3 if pathf else 2, N))
-        self.pathf, self.theta = pathf, 0.0
+        self.pathf, self.theta, self.shift_path = pathf, 0.0, shift_path
         self._iters = -1
         self.ocp = ocp
 
@@ -202,8 +202,14 @@ class RockitTool:
         xx = np.append(x, self.theta) if self.pathf else x
         us, xs = self.fn(xx, self.xs, self.us)
         us, xs = np.array(us), np.array(xs)
-        # warm start: shift the solution by one interval
+        # warm start: the solution shifted by one interval, the path variable's plan held where it was, as
+        # hilo's warm start does (ocp/path_following.py: shifted, it leads the loop into the late local minimum
+        # near the path's end; do-mpc and HILO-MPC start from the unshifted solution). RockitTool(..., shift_path=
+        # True) shifts it too, as this wrapper did before 2026-12-22 (cost 7.91, 0.137 m from the path)
+        held = xs[4].copy() if self.pathf and not self.shift_path else None
         self.xs = np.hstack([xs[:, 1:], xs[:, -1:]])
+        if held is not None:
+            self.xs[4] = held
         self.us = np.hstack([us[:, 1:], us[:, -1:]])
         if self.pathf:
             self.theta = float(xs[4, 1])
