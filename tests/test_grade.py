@@ -386,3 +386,18 @@ def test_the_rubric_is_checked_key_by_key(tmp_path):
     with pytest.raises(SpecError) as e:
         load_assignment(a)
     assert e.value.format() == f"{a}:6:{rows[2].index('colour') + 1}: assignment.rubric[0].colour: unknown key 'colour'"
+
+
+def test_the_sandbox_environment_is_fresh_and_keeps_auto_from_compiling(tmp_path, monkeypatch):
+    """Nothing of the grader's environment but its toolchain; HILO_COMPILE=0 even where the grader's has none:
+    each submission has its own compile cache, so auto's first compile (30 s on the bike) would come with every
+    submission, against its CPU limit."""
+    from hilo_cli.classroom.sandbox import _environment
+
+    monkeypatch.delenv("HILO_COMPILE", raising=False)
+    monkeypatch.setenv("HILO_GRADER_SECRET", "do-not-pass")
+    monkeypatch.setenv("CC", "gcc")
+    env = _environment(tmp_path)
+    assert env["HILO_COMPILE"] == "0" and env["HILO_CACHE_DIR"] == str(tmp_path / "cache")
+    assert "HILO_GRADER_SECRET" not in env and env["CC"] == "gcc"
+    assert env["HOME"] == str(tmp_path / "home") and env["TMPDIR"] == str(tmp_path / "tmp")

@@ -65,12 +65,17 @@ class _Limits:
 
 
 def _environment(folder: Path) -> dict:
-    """A fresh environment: nothing of the grader's but PATH, its libraries and C compiler, and where hilo is."""
+    """A fresh environment: nothing of the grader's but PATH, its libraries and C compiler, and where hilo is.
+    HILO_COMPILE=0: auto runs uncompiled, as in the test suite. Each submission has a compile cache of its own,
+    so a first compile (30 s of gcc on the bike set point) would come with every submission, against its CPU
+    limit; uncompiled, auto takes the same iterations (0.6-0.8 ms a bike step). A spec that pins
+    controller.solver.compile: true still compiles."""
     here = str(Path(hilo_cli.__file__).resolve().parent.parent)
     path = os.pathsep.join(p for p in [here, os.environ.get("PYTHONPATH", "")] if p)
     one = "1"
     return {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "PYTHONPATH": path, "HOME": str(folder / "home"),
-            "TMPDIR": str(folder / "tmp"), "HILO_CACHE_DIR": str(folder / "cache"), "MPLBACKEND": "Agg",
+            "TMPDIR": str(folder / "tmp"), "HILO_CACHE_DIR": str(folder / "cache"), "HILO_COMPILE": "0",
+            "MPLBACKEND": "Agg",
             "MPLCONFIGDIR": str(folder / "tmp"), "LANG": "C.UTF-8", "PYTHONNOUSERSITE": "1",
             "PYTHONDONTWRITEBYTECODE": "1", "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": one,
             "OPENBLAS_NUM_THREADS": one, "MKL_NUM_THREADS": one, "NUMEXPR_NUM_THREADS": one,
