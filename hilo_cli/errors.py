@@ -130,6 +130,10 @@ class ToolchainError(HiloError):
     """A tool hilo runs (the C compiler) is missing or failed; the message says which and what it printed."""
 
 
+class CodeTooLarge(ToolchainError):
+    """Generated C too large for auto to wait for its compiler (the message gives the size); auto runs uncompiled."""
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM outside the loop (the loop itself finishes its step first): a clean stop, exit 143."""
 

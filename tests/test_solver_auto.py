@@ -193,3 +193,32 @@ def test_without_a_c_compiler_auto_runs_uncompiled_and_says_so(tmp_path, monkeyp
 def test_auto_refuses_what_belongs_to_one_solver(setting, words):
     with pytest.raises(SpecError, match=words):
         load_problem(PROBLEMS / "bike_setpoint.yaml", [setting])
+
+
+def test_c_too_large_to_wait_for_runs_uncompiled_under_auto_and_at_O0_when_pinned(monkeypatch):
+    """The robot GP reference's step is 13.4 MB of C (its GP inlined at 51 stages), over 10 minutes of gcc -O3:
+    auto runs such a step uncompiled and says why; a pinned compile: true gets -O0 there. Held here with the
+    limits lowered to 0.1 MB on the bike (its step: ~1 MB, its eliminated iteration: ~3 MB)."""
+    import hilo_cli.control.compiled_nmpc as compiled_nmpc
+    import hilo_cli.control.nmpc as nmpc
+
+    monkeypatch.delenv("HILO_COMPILE")
+    monkeypatch.setattr(nmpc, "SLOW_C_BYTES", 100_000)
+    monkeypatch.setattr(eliminated_sqp, "ESQP_C_BYTES", 100_000)
+    built, orig = [], compiled_nmpc.compile_library
+    monkeypatch.setattr(compiled_nmpc, "compile_library", lambda *a, **k: built.append(a[3]))
+    monkeypatch.setattr(eliminated_sqp, "compile_library", lambda *a, **k: built.append(a[3]))
+    rk4 = nmpc.NMPC.from_problem(load_problem(PROBLEMS / "bike_trajectory.yaml", ["simulation.steps=100"]))
+    assert rk4.mode.startswith("sqpmethod uncompiled (multiple shooting; not compiled: the step's C would be ")
+    assert rk4.mode.endswith(" MB, beyond 0.1 MB, where gcc takes minutes)")
+    colloc = nmpc.NMPC.from_problem(load_problem(PROBLEMS / "bike_setpoint.yaml", ["simulation.steps=100"]))
+    assert colloc.mode.startswith("SQP uncompiled, collocation values eliminated (multiple shooting; states "
+                                  "condensed, QPs by DAQP, by qrqp where it fails; not compiled: the iteration's C")
+    assert built == []  # nothing went to the compiler
+    # pinned (no limit of auto's): compiled at -O0 beyond SLOW_C_BYTES, the same loop as uncompiled
+    monkeypatch.setattr(compiled_nmpc, "SLOW_C_BYTES", 100_000)
+    monkeypatch.setattr(compiled_nmpc, "compile_library", lambda *a, **k: built.append(a[3]) or orig(*a, **k))
+    pinned = loop("bike_trajectory", "controller.solver.name=sqpmethod", "controller.solver.compile=true", steps=5)[1]
+    plain = loop("bike_trajectory", "controller.solver.name=sqpmethod", "controller.solver.compile=false", steps=5)[1]
+    assert built == [("-O0",)] and pinned.infos[0].mode == "sqpmethod compiled"
+    assert np.max(np.abs(pinned.U - plain.U)) <= 1e-8

@@ -13,10 +13,22 @@ import casadi as ca
 import numpy as np
 
 from hilo_cli.embedded.toolchain import compile_library
+from hilo_cli.errors import CodeTooLarge
 from hilo_cli.ocp.transcription import Transcription
 
 BIG = 1e20  # infinite bounds in the residual computation
 FLAGS = ("-O3", "-march=native")
+# generated C beyond which gcc -O3 takes minutes: the robot GP reference's step (its GP inlined at 51 stages) is
+# 13.4 MB with one 275,000-line function, over 10 minutes at -O3 and 5 at -O1, 30 s at -O0 (1.8 GB); the race
+# car's is 1.1 MB (-O3, seconds). auto does not compile beyond it (runs uncompiled); a pinned compile uses -O0
+SLOW_C_BYTES = 4_000_000
+
+
+def check_size(source: str, limit: int | None, what: str) -> None:
+    """Raise CodeTooLarge where ``source`` is over ``limit`` bytes (None: no limit)."""
+    if limit is not None and len(source) > limit:
+        raise CodeTooLarge(f"{what}'s C would be {len(source) / 1e6:.1f} MB, beyond {limit / 1e6:.1f} MB, where gcc "
+                           "takes minutes")
 
 
 def _complementarity(lam, v, lb, ub):
@@ -59,7 +71,9 @@ def kkt_of_lagrangian(tr: Transcription, x, g, grad_lag, lam_x, lam_g):
     return ca.norm_inf(grad), ca.mmax(viol_g), ca.mmax(viol_x), comp
 
 
-def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: bool = False):
+def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: bool = False,
+                 limit: int | None = None):
+    """The compiled step; CodeTooLarge where its C is over ``limit`` bytes (auto's), -O0 beyond SLOW_C_BYTES."""
     nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
     w0, lw0, lg0, P = (ca.MX.sym(n, k) for n, k in (("w0", nw), ("lw0", nw), ("lg0", ng), ("p", npar)))
     sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=P, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
@@ -71,7 +85,9 @@ def compile_step(solver: ca.Function, tr: Transcription, tol: float, real_time: 
         cg.add(step)
         cg.generate(tmp + os.sep)
         source = Path(tmp, "hilo_step.c").read_text()
-    lib = compile_library({"hilo_step.c": source}, "hilo_step.c", "hilo_step.so", FLAGS)
+    check_size(source, limit, "the step")
+    flags = FLAGS if len(source) <= SLOW_C_BYTES else ("-O0",)
+    lib = compile_library({"hilo_step.c": source}, "hilo_step.c", "hilo_step.so", flags)
     fn = ca.external("hilo_step", str(lib))
     return BufferedStep(fn, (nw, nw, ng, npar), (nw, nw, ng, 1, 1, 1, 1, 1), max(100 * tol, 1e-6), real_time)
 

@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from hilo_cli.control.block_lu import MAX_MULTIPLIER, block_lu, pivot_order
-from hilo_cli.control.compiled_nmpc import BIG, FLAGS, kkt_of_lagrangian
+from hilo_cli.control.compiled_nmpc import BIG, FLAGS, check_size, kkt_of_lagrangian
 from hilo_cli.control.condensed_qp import Condensing, condensable
 from hilo_cli.control.qp_options import qp_options
 from hilo_cli.control.reduced_qp import Reduction
@@ -45,6 +45,9 @@ QP_MAX_ITER = 200
 # above this many variables the linearization's C (one expanded expression) is compiled without optimization:
 # gcc -O3 took 347 s on the robust CSTR's (3026 variables), against 38 s with it at -O0 (15 ms a step against 13)
 PLAIN_LINEARIZATION = 1000
+# generated C beyond which the iteration is not compiled (auto runs it uncompiled): the robust CSTR's is 6.3 MB
+# (43 s with its per-function levels), the bike set point's 3.1 MB
+ESQP_C_BYTES = 12_000_000
 DENSE_FAILURES = 3  # DAQP failures in a row (not positive definite) after which qrqp's route runs alone
 DENSE_KKT = 1e-9  # the largest relative KKT error of DAQP's solution in the reduced QP taken as a solution
 DAQP_INCLUDE = str(Path(ca.__file__).parent / "include")  # CasADi's wheel ships DAQP's headers and library
@@ -129,6 +132,7 @@ class EliminatedSQP:
                     cg.add(fn)
                 cg.generate(tmp + os.sep)
                 source = Path(tmp, "hilo_esqp.c").read_text()
+            check_size(source, ESQP_C_BYTES, "the iteration")
             source = _optimized(source, {name: "HILO_O1" for name in STRAIGHT_LINE} |
                                 ({"hilo_lin": "HILO_NO_OPT"} if nw > PLAIN_LINEARIZATION else {}))
             flags, libs = (FLAGS + ("-I", DAQP_INCLUDE), (DAQP_LIBRARY, "-lm")) if dense is not None else \

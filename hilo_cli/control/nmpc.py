@@ -10,13 +10,13 @@ import numpy as np
 
 import hilo_cli.control.solver_auto as solver_auto
 from hilo_cli.control.base import ControllerKind, Problem, Size, SolveInfo, solver_message
-from hilo_cli.control.compiled_nmpc import compile_step, kkt_residuals
+from hilo_cli.control.compiled_nmpc import SLOW_C_BYTES, compile_step, kkt_residuals
 from hilo_cli.control.eliminated_sqp import EliminatedSQP, interval_groups
 from hilo_cli.control.nlp_options import solver_options
 from hilo_cli.control.nlp_qp import qp_route
 from hilo_cli.control.solver_auto import DEMOTE_FAILURES, DEMOTE_WINDOW, Demotion, Plan, ipopt_alone, ipopt_twin
 from hilo_cli.control.solver_auto import plan as auto_plan
-from hilo_cli.errors import SpecError, ToolchainError
+from hilo_cli.errors import CodeTooLarge, SpecError, ToolchainError
 from hilo_cli.lang.functions import FunctionTable
 from hilo_cli.load.data_files import DataFiles
 from hilo_cli.load.source_map import SourceMap
@@ -76,11 +76,12 @@ class NMPC(ControllerKind):
         self._kkt = kkt_residuals(tr) if name == "sqpmethod" else None
         if (plan.compile if plan else ctrl.solver.compile) and compile_step_function and not self.esqp:
             try:
-                self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration)
+                self._compiled = compile_step(self.solver, tr, ctrl.solver.tol, ctrl.solver.real_time_iteration,
+                                              None if plan is None else SLOW_C_BYTES)
             except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
                 if plan is None:
                     raise
-                self.plan = plan = plan.not_compiled(f"compiling failed: {str(e).strip().splitlines()[0][:120]}")
+                self.plan = plan = plan.not_compiled(_why(e))
         # a real-time iteration whose QP fails leaves a step that can lie far outside the bounds (qrqp on the
         # race car: 10 of 300 steps, up to 15 out): that sample is solved by IPOPT from the same start instead
         self._fallback = self._fallback_cold = None
@@ -106,7 +107,7 @@ class NMPC(ControllerKind):
         try:
             es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, plan.compile)
         except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
-            plan = plan.not_compiled(f"compiling failed: {str(e).strip().splitlines()[0][:120]}")
+            plan = plan.not_compiled(_why(e))
             try:
                 es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, False)
             except RuntimeError:  # CasADi's own sqpmethod, or IPOPT above qrqp's size
@@ -384,3 +385,8 @@ class NMPC(ControllerKind):
         """The inputs over the horizon (held after the control horizon), N x nu."""
         u = self.last_solution[self.tr.u_idx] * self.tr.w_scale[self.tr.u_idx]
         return np.vstack([u, np.repeat(u[-1:], self.tr.N - self.tr.Nc, axis=0)])
+
+
+def _why(e: Exception) -> str:
+    """Why auto runs uncompiled after ``e``: C too large to wait for, or the compiler's first line."""
+    return str(e) if isinstance(e, CodeTooLarge) else f"compiling failed: {str(e).strip().splitlines()[0][:120]}"
