@@ -4,6 +4,7 @@ in headless Chromium, bit-identical goldens for -j 1, -j 2 and a Dask LocalClust
 only its spec, and the pytest plugin collecting specs."""
 
 import json
+import re
 import shutil
 import subprocess
 import threading
@@ -24,11 +25,17 @@ def cli(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
-def copy_problems(dest: Path, names=None) -> Path:
+def copy_problems(dest: Path, names=None, max_steps: int | None = None) -> Path:
+    """The shipped problems (or those named) in a folder of their own; ``max_steps`` caps each closed loop's
+    simulation.steps (the training data's own steps are left alone)."""
     dest.mkdir()
     for p in PROBLEMS.iterdir():
         if p.is_file() and p.suffix == ".yaml" and (names is None or p.name in names):
-            shutil.copy(p, dest / p.name)
+            text = p.read_text()
+            if max_steps is not None:
+                text = re.sub(r"^(simulation:\n(?:  .*\n|\n)*?  steps: )(\d+)",
+                              lambda m: m.group(1) + str(min(int(m.group(2)), max_steps)), text, flags=re.M)
+            (dest / p.name).write_text(text)
     shutil.copytree(PROBLEMS / "data", dest / "data")
     return dest
 
@@ -38,7 +45,11 @@ def goldens(folder: Path) -> dict:
 
 
 def test_every_shipped_problem_passes_its_golden_and_a_changed_weight_fails_its_spec_alone(tmp_path):
-    suite = copy_problems(tmp_path / "problems")
+    # every loop capped at 100 steps (the bike set point's whole run): the round trip runs each problem twice,
+    # and the robots' 2000 steps and the race car's 300 took 2 of its 2.8 minutes
+    suite = copy_problems(tmp_path / "problems", max_steps=100)
+    assert "  steps: 100\n" in (suite / "robot_gp_reference.yaml").read_text()
+    assert "      steps: 3000 " in (suite / "race_car_learned_drag.yaml").read_text()  # its training data's
     work = tmp_path / "work"
     r = cli("suite", "update", suite, "-j", "2", "--work", work)
     assert r.exit_code == 0, r.output
