@@ -30,9 +30,10 @@ import tools  # noqa: E402
 from problems import BIKE, PATH, Plant  # noqa: E402
 
 HILO_CONFIGS = {
-    # the shipped spec under the default solver (auto: compiled SQP at 100 steps and more, IPOPT on a failed step)
-    "hilo auto (shipped: collocation)": ["controller.solver.name=auto"],
-    "hilo (shipped: ipopt, collocation)": ["controller.solver.name=ipopt"],
+    # the shipped spec (the set point: collocation; path following: rk4) under the default solver (auto: compiled
+    # SQP at 100 steps and more, IPOPT on a failed step), and under IPOPT
+    "hilo auto (shipped spec)": ["controller.solver.name=auto"],
+    "hilo (shipped spec, ipopt)": ["controller.solver.name=ipopt"],
     "hilo ipopt rk4": ["model.discretization.method=rk4"],
     "hilo fatrop rk4": ["model.discretization.method=rk4", "controller.solver.name=fatrop"],
     "hilo sqp rk4": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod"],
