@@ -84,15 +84,16 @@ def test_auto_picks_the_modes_it_says(monkeypatch):
              ("bike_setpoint", "min_time_double_integrator", "cstr_robust", "double_integrator_discrete",
               "soft_constraint_double_integrator")}
     # collocation NLPs: the SQP with the collocation values eliminated from its QPs, uncompiled in a short run
-    assert modes["bike_setpoint"] == "SQP uncompiled, collocation values eliminated (multiple shooting; states condensed, QPs by DAQP, by qrqp " \
-                                     "where it fails; not compiled: a run of 3 steps, under 100)"
+    assert modes["bike_setpoint"] == "SQP uncompiled, collocation values eliminated (multiple shooting; " \
+                                     "states condensed, QPs by DAQP, by qrqp where it fails; not compiled: a " \
+                                     "run of 3 steps, under 100)"
     assert modes["min_time_double_integrator"].startswith("ipopt (free_dt")
     # qpoases asked for: CasADi's sqpmethod with it (the eliminated SQP's QPs are qrqp's and DAQP's)
     qpoases = loop("bike_setpoint", "controller.solver.qpsol=qpoases", steps=3)[1].infos[-1].mode
     assert qpoases == "sqpmethod uncompiled (multiple shooting; not compiled: qpsol qpoases has no C)"
     # the robust CSTR (STEPS: 8 steps): 3026 variables, 1586 after the elimination; its cold first step is IPOPT's
-    assert modes["cstr_robust"] == "SQP uncompiled, collocation values eliminated (multiple shooting; cold steps by IPOPT; not compiled: a run of " \
-                                   "8 steps, under 100)"
+    assert modes["cstr_robust"] == "SQP uncompiled, collocation values eliminated (multiple shooting; cold " \
+                                   "steps by IPOPT; not compiled: a run of 8 steps, under 100)"
     # NLPs that are QPs (control/nlp_qp.py): the generated C solver, DAQP where slacks are free variables
     assert modes["double_integrator_discrete"].startswith("QP (generated C (dual active set, double); the NLP")
     assert modes["soft_constraint_double_integrator"].startswith("QP (condensed QP, daqp;")
@@ -181,7 +182,8 @@ def test_without_a_c_compiler_auto_runs_uncompiled_and_says_so(tmp_path, monkeyp
     monkeypatch.setenv("CC", "no-such-compiler-hilo")
     monkeypatch.delenv("HILO_COMPILE")
     summ, _ = run_cli(tmp_path, "bike_setpoint", "simulation.steps=100")
-    assert summ["success"] and summ["solver_mode"].startswith("SQP uncompiled, collocation values eliminated (multiple shooting; states condensed")
+    assert summ["success"] and summ["solver_mode"].startswith("SQP uncompiled, collocation values eliminated "
+                                                              "(multiple shooting; states condensed")
     assert "not compiled: no C compiler ($CC is 'no-such-compiler-hilo'" in summ["solver_mode"]
     # an NLP that is a QP (control/nlp_qp.py) goes to DAQP on the condensed QP instead of the generated C
     summ, _ = run_cli(tmp_path, "double_integrator_discrete", "simulation.steps=100", out="qp")
@@ -222,3 +224,36 @@ def test_c_too_large_to_wait_for_runs_uncompiled_under_auto_and_at_O0_when_pinne
     plain = loop("bike_trajectory", "controller.solver.name=sqpmethod", "controller.solver.compile=false", steps=5)[1]
     assert built == [("-O0",)] and pinned.infos[0].mode == "sqpmethod compiled"
     assert np.max(np.abs(pinned.U - plain.U)) <= 1e-8
+
+
+def test_an_elimination_that_cannot_be_built_falls_back_and_says_why(monkeypatch):
+    """Compiling it fails: the same iteration uncompiled. Building it fails even uncompiled (say a learned
+    function that CasADi cannot expand): CasADi's sqpmethod, or IPOPT above qrqp's size, with the reason."""
+    import hilo_cli.control.nmpc as nmpc
+
+    real = nmpc.EliminatedSQP
+
+    def failing(compiled_too):
+        def build(tr, groups, tol, max_iter, compile_c):
+            if compile_c or compiled_too:
+                raise RuntimeError("boom\nsecond line")
+            return real(tr, groups, tol, max_iter, compile_c)
+        return build
+
+    def mode(name, *over):
+        return nmpc.NMPC.from_problem(load_problem(PROBLEMS / f"{name}.yaml", ["simulation.steps=100", *over])).mode
+
+    monkeypatch.delenv("HILO_COMPILE")
+    monkeypatch.setattr(nmpc, "EliminatedSQP", failing(False))
+    assert mode("bike_setpoint") == "SQP uncompiled, collocation values eliminated (multiple shooting; states " \
+                                    "condensed, QPs by DAQP, by qrqp where it fails; not compiled: compiling " \
+                                    "failed: boom)"
+    monkeypatch.setattr(nmpc, "EliminatedSQP", failing(True))
+    assert mode("bike_setpoint") == "sqpmethod uncompiled (multiple shooting; not compiled: compiling failed: " \
+                                    "boom; the elimination failed: boom)"
+    monkeypatch.setenv("HILO_COMPILE", "0")
+    assert mode("cstr_robust") == "ipopt (not compiled: HILO_COMPILE=0; the elimination failed: boom)"
+    # qpoases asked for: no elimination, so the robust CSTR's whole NLP (3026 variables) is over qrqp's size too
+    monkeypatch.setattr(nmpc, "EliminatedSQP", real)
+    assert mode("cstr_robust", "controller.solver.qpsol=qpoases") == \
+        "ipopt (3026 variables: qrqp's QPs are slow there)"

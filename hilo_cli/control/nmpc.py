@@ -49,8 +49,10 @@ class NMPC(ControllerKind):
         # solver auto on an NLP that is a QP: its condensed QP (control/nlp_qp.py), else the mode of
         # control/solver_auto.py (None when the spec pins a solver)
         self.qp = qp_route(model, tr, model.p_values)[0] if auto and sqp and compile_step_function else None
-        # collocation values to eliminate (check() builds no solver: it leaves them)
-        groups = interval_groups(tr)[0] if auto and sqp and not self.qp and compile_step_function else []
+        # collocation values to eliminate (check() builds no solver: it leaves them); the eliminated SQP's QPs are
+        # qrqp's and DAQP's, so qpsol: qpoases keeps CasADi's sqpmethod on the whole NLP
+        groups = interval_groups(tr)[0] if auto and sqp and not self.qp and compile_step_function and \
+            ctrl.solver.qpsol == "qrqp" else []
         reduced = len(tr.w.labels) - sum(len(v) for v, _ in groups) if groups else None
         self.plan = plan = Plan("qp", False, "", 0, "multiple shooting", self.qp.label) if self.qp else \
             auto_plan(ctrl, model, steps, len(tr.w.labels), reduced) if auto else None
@@ -100,22 +102,24 @@ class NMPC(ControllerKind):
         """auto's SQP with the collocation values eliminated from its QPs (control/eliminated_sqp.py), compiled
         where the plan is, and its plan; (None, plan) where the NLP has no such values. Uncompiled it is faster
         than CasADi's sqpmethod too (0.60 against 1.34 ms on the bike set point, 1.3 against 2.7 on the CSTR)."""
-        if not groups or self.ctrl.solver.qpsol != "qrqp":  # its QPs are qrqp's and DAQP's
+        if not groups:
             return None, plan
         # above qrqp's size for a cold start, IPOPT solves the first step (robust CSTR: 0.18 s against 2.4)
         self._ipopt_cold = cold = len(tr.w.labels) > solver_auto.MAX_SQP_VARIABLES
-        try:
-            es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, plan.compile)
-        except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
-            plan = plan.not_compiled(_why(e))
+        es = None
+        for compiled in (True, False) if plan.compile else (False,):  # uncompiled where compiling fails
             try:
-                es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, False)
-            except RuntimeError:  # CasADi's own sqpmethod, or IPOPT above qrqp's size
-                self._ipopt_cold = False
-                return None, Plan("ipopt", False, "", plan.max_iter, plan.shooting, plan.note) if cold else plan
+                es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, compiled)
+                break
+            except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
+                plan = plan.not_compiled(_why(e)) if compiled else \
+                    plan.noted(f"the elimination failed: {_first_line(e)}")
+        if es is None:  # CasADi's own sqpmethod, or IPOPT above qrqp's size
+            self._ipopt_cold = False
+            return None, Plan("ipopt", False, "", plan.max_iter, plan.shooting, plan.note) if cold else plan
         note = "; ".join((["states condensed, QPs by DAQP, by qrqp where it fails"] if es.dense else []) +
-                         (["cold steps by IPOPT"] if cold else []) + ([plan.note] if plan.note else []))
-        return es, Plan("esqp", plan.compile, "none", plan.max_iter, plan.shooting, note)
+                         (["cold steps by IPOPT"] if cold else []))
+        return es, Plan("esqp", plan.compile, "none", plan.max_iter, plan.shooting, note).noted(plan.note)
 
     def reset(self) -> None:
         """Forget the previous solution and the path variable: the next solve starts cold, as the first."""
@@ -387,6 +391,10 @@ class NMPC(ControllerKind):
         return np.vstack([u, np.repeat(u[-1:], self.tr.N - self.tr.Nc, axis=0)])
 
 
+def _first_line(e: Exception) -> str:
+    return (str(e).strip().splitlines() or [type(e).__name__])[0][:120]
+
+
 def _why(e: Exception) -> str:
     """Why auto runs uncompiled after ``e``: C too large to wait for, or the compiler's first line."""
-    return str(e) if isinstance(e, CodeTooLarge) else f"compiling failed: {str(e).strip().splitlines()[0][:120]}"
+    return str(e) if isinstance(e, CodeTooLarge) else f"compiling failed: {_first_line(e)}"

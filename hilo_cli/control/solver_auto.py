@@ -61,6 +61,11 @@ class Plan:
     def not_compiled(self, why: str) -> "Plan":
         return Plan(self.name, False, self.convexify, self.max_iter, self.shooting, f"not compiled: {why}")
 
+    def noted(self, why: str) -> "Plan":
+        """The same plan, ``why`` added to its note."""
+        return Plan(self.name, self.compile, self.convexify, self.max_iter, self.shooting,
+                    "; ".join(n for n in (self.note, why) if n))
+
 
 def ipopt_alone(ctrl) -> bool:
     """Whether auto goes to IPOPT before any NLP is built (then x_0 stays a variable, which IPOPT needs on
