@@ -289,7 +289,10 @@ def test_real_time_iteration_tracks_the_converged_loop():
     over = ["simulation.steps=60", "model.discretization.method=rk4", "controller.solver.name=sqpmethod",
             "controller.solver.real_time_iteration=true"]
     res = run_closed_loop(load_problem(PROBLEMS / "bike_setpoint.yaml", over))
-    assert res.success and all(i.iterations == 1 for i in res.infos)
+    # one QP a sample at most: none once the shifted start (its x_N simulated) already meets the KKT conditions,
+    # at the steady speed (from step 23)
+    its = [i.iterations for i in res.infos]
+    assert res.success and set(its) <= {0, 1} and its[:20] == [1] * 20
     np.testing.assert_allclose(res.X[:, 2], np.minimum(0.05 * np.arange(61), 2.0), atol=1e-6)
 
 

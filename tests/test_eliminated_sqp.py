@@ -17,6 +17,7 @@ from hilo_cli.embedded.toolchain import c_compiler
 from hilo_cli.loop.closed_loop import run_closed_loop
 from hilo_cli.loop.problem import load_problem
 from hilo_cli.ocp.transcription import Transcription
+from hilo_cli.ocp.warm_start import WarmStart
 
 from helpers import PROBLEMS
 
@@ -171,8 +172,10 @@ def test_a_qp_that_qrqp_cannot_solve_fails_its_step_instead_of_returning_the_las
     """Compiled, a failed qrqp call returns early and leaves the outputs of the previous call, which had
     converged: before the return code was read, the step 'converged' to the previous sample's solution (the
     bike's path following with collocation, step 39: qrqp cycles on a degenerate bound; from there the loop left
-    IPOPT's by 4.6 m)."""
+    IPOPT's by 4.6 m). The path variable is held at every step, as the warm start did then (shifted, as it is
+    before the path's end now, the loop never meets that QP)."""
     monkeypatch.delenv("HILO_COMPILE")
+    monkeypatch.setattr(WarmStart, "w_map", lambda self, w: self.held)
     over = ["model.discretization.method=collocation", "simulation.steps=42"]
     auto = run_closed_loop(load_problem(PROBLEMS / "bike_path_following.yaml", over + [
         "controller.solver.name=auto", "controller.solver.compile=true"]))

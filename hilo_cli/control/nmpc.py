@@ -16,14 +16,15 @@ from hilo_cli.control.nlp_options import solver_options
 from hilo_cli.control.nlp_qp import qp_route
 from hilo_cli.control.solver_auto import DEMOTE_FAILURES, DEMOTE_WINDOW, Demotion, Plan, ipopt_alone, ipopt_twin
 from hilo_cli.control.solver_auto import plan as auto_plan
-from hilo_cli.errors import CodeTooLarge, SpecError, ToolchainError
+from hilo_cli.errors import SpecError, ToolchainError
 from hilo_cli.lang.functions import FunctionTable
 from hilo_cli.load.data_files import DataFiles
 from hilo_cli.load.source_map import SourceMap
 from hilo_cli.model.dynamic_model import DynamicModel
 from hilo_cli.ocp.objective import ControlObjective, build_objective
-from hilo_cli.ocp.path_following import augment, hold_path_variable
+from hilo_cli.ocp.path_following import augment
 from hilo_cli.ocp.transcription import Transcription
+from hilo_cli.ocp.warm_start import WarmStart
 
 MAX_NLP_VARIABLES = 20_000  # without --allow-large (loop/limits.py): setting up 18k took 3.5 s, 90k 18 s
 
@@ -59,10 +60,7 @@ class NMPC(ControllerKind):
         if plan is not None and plan.name == "ipopt" and sqp:  # too large for qrqp: IPOPT's own NLP
             self.tr = tr = Transcription(model, objective, ctrl)
         self.warm_start = ctrl.warm_start
-        self._w_shift, self._g_shift = tr.w.shift_map(), tr.g.shift_map()
-        if self.plant_nx < model.nx and not ctrl.solver.real_time_iteration:
-            # path following: the path variable's guess is not shifted (ocp/path_following.py says why)
-            self._w_shift = hold_path_variable(tr.w.labels, self._w_shift, self.plant_nx)
+        self._warm = WarmStart(tr, self.plant_nx, getattr(ctrl.path, "end", None), ctrl.solver.real_time_iteration)
         self.esqp, self._ipopt_cold = None, False  # _ipopt_cold: IPOPT solves the cold steps (a large NLP)
         if plan is not None and plan.name == "sqpmethod":  # a collocation NLP: its values leave the QPs
             self.esqp, plan = self._eliminated(tr, plan, groups, compile_step_function)
@@ -83,7 +81,7 @@ class NMPC(ControllerKind):
             except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
                 if plan is None:
                     raise
-                self.plan = plan = plan.not_compiled(_why(e))
+                self.plan = plan = plan.not_compiled(solver_auto.why_uncompiled(e))
         # a real-time iteration whose QP fails leaves a step that can lie far outside the bounds (qrqp on the
         # race car: 10 of 300 steps, up to 15 out): that sample is solved by IPOPT from the same start instead
         self._fallback = self._fallback_cold = None
@@ -112,8 +110,8 @@ class NMPC(ControllerKind):
                 es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, compiled)
                 break
             except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
-                plan = plan.not_compiled(_why(e)) if compiled else \
-                    plan.noted(f"the elimination failed: {_first_line(e)}")
+                plan = plan.not_compiled(solver_auto.why_uncompiled(e)) if compiled else \
+                    plan.noted(f"the elimination failed: {solver_auto.first_line(e)}")
         if es is None:  # CasADi's own sqpmethod, or IPOPT above qrqp's size
             self._ipopt_cold = False
             return None, Plan("ipopt", False, "", plan.max_iter, plan.shooting, plan.note) if cold else plan
@@ -229,13 +227,15 @@ class NMPC(ControllerKind):
                                             initial=0.0)))
         return worst
 
-    def _guess(self, xc: np.ndarray, z0: np.ndarray):
+    def _guess(self, xc: np.ndarray, z0: np.ndarray, p: np.ndarray):
         if self.prev is not None and self.warm_start:
             w, lw, lg = self.prev
-            w0 = w[self._w_shift]
+            shift = self._warm.w_map(w)
+            w0 = w[shift]
             if not self.tr.fix_x0:
                 w0[self.tr.x_idx[0]] = xc / self.tr.w_scale[self.tr.x_idx[0]]
-            return w0, lw[self._w_shift], lg[self._g_shift]
+            self._warm.extend(w0, p)
+            return w0, lw[shift], lg[self._warm.g_shift]
         n, ng = len(self.tr.w.labels), len(self.tr.g.labels)
         return self.tr.initial_guess(xc, z0), np.zeros(n), np.zeros(ng)
 
@@ -243,17 +243,19 @@ class NMPC(ControllerKind):
         """The warm start is shifted straight from the last result into the compiled function's inputs."""
         cs, m = self._compiled, self.model
         w0, lw0, lg0, p = cs.args
+        p[:] = self.tr.parameters(xc, m.p_values, t, self.u_prev)
         if self.prev is not None and self.warm_start:
-            np.take(cs.res[0], self._w_shift, out=w0)
-            np.take(cs.res[1], self._w_shift, out=lw0)
-            np.take(cs.res[2], self._g_shift, out=lg0)
+            shift = self._warm.w_map(cs.res[0])
+            np.take(cs.res[0], shift, out=w0)
+            np.take(cs.res[1], shift, out=lw0)
+            np.take(cs.res[2], self._warm.g_shift, out=lg0)
             if not self.tr.fix_x0:
                 w0[self.tr.x_idx[0]] = xc / self.tr.w_scale[self.tr.x_idx[0]]
+            self._warm.extend(w0, p)
         else:
             w0[:] = self.tr.initial_guess(xc, z0)
             lw0[:] = 0.0
             lg0[:] = 0.0
-        p[:] = self.tr.parameters(xc, m.p_values, t, self.u_prev)
         w, lw, lg, f, ok, iters = cs.run()
         rti = self.ctrl.solver.real_time_iteration
         status = ("Real_Time_Iteration" if rti else "Solve_Succeeded") if ok else \
@@ -263,7 +265,7 @@ class NMPC(ControllerKind):
     def _solve_nlp(self, xc: np.ndarray, t: float, z0: np.ndarray):
         tr, m = self.tr, self.model
         p = tr.parameters(xc, m.p_values, t, self.u_prev)
-        w0, lw0, lg0 = self._guess(xc, z0)
+        w0, lw0, lg0 = self._guess(xc, z0, p)
         solver = self.solver if self.prev is not None else self.cold_solver
         try:
             sol = solver(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
@@ -295,8 +297,8 @@ class NMPC(ControllerKind):
         if (self.prev is None or not self.warm_start) and self._ipopt_cold:
             self._ipopt_ran = True  # its failure is IPOPT's own: no second IPOPT solve of the same start
             return self._solve_fallback(xc, t, z0, "a cold step of this size", failed=False)
-        w0, lw0, lg0 = self._guess(xc, z0)
         p = self.tr.parameters(xc, self.model.p_values, t, self.u_prev)
+        w0, lw0, lg0 = self._guess(xc, z0, p)
         w, lw, lg, f, ok, status, iters = self.esqp.solve(w0, lw0, lg0, p)
         return w.copy(), lw.copy(), lg.copy(), f, ok, status, iters
 
@@ -309,7 +311,7 @@ class NMPC(ControllerKind):
         p = tr.parameters(xc, m.p_values, t, self.u_prev)
         # the same start the failed step had (the compiled step's inputs hold it; its outputs are the failure)
         w0, lw0, lg0 = (a.copy() for a in self._compiled.args[:3]) if self._compiled is not None else \
-            self._guess(xc, z0)
+            self._guess(xc, z0, p)
         fallback = self._fallback if self.prev is not None else self._fallback_cold
         try:
             sol = fallback(x0=w0, lam_x0=lw0, lam_g0=lg0, p=p, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
@@ -390,11 +392,3 @@ class NMPC(ControllerKind):
         u = self.last_solution[self.tr.u_idx] * self.tr.w_scale[self.tr.u_idx]
         return np.vstack([u, np.repeat(u[-1:], self.tr.N - self.tr.Nc, axis=0)])
 
-
-def _first_line(e: Exception) -> str:
-    return (str(e).strip().splitlines() or [type(e).__name__])[0][:120]
-
-
-def _why(e: Exception) -> str:
-    """Why auto runs uncompiled after ``e``: C too large to wait for, or the compiler's first line."""
-    return str(e) if isinstance(e, CodeTooLarge) else f"compiling failed: {_first_line(e)}"

@@ -138,3 +138,14 @@ class Demotion:
             self.at_step = self.steps
             return True
         return False
+
+
+def first_line(e: Exception) -> str:
+    return (str(e).strip().splitlines() or [type(e).__name__])[0][:120]
+
+
+def why_uncompiled(e: Exception) -> str:
+    """Why auto runs uncompiled after ``e``: C too large to wait for, or the compiler's first line."""
+    from hilo_cli.errors import CodeTooLarge
+
+    return str(e) if isinstance(e, CodeTooLarge) else f"compiling failed: {first_line(e)}"

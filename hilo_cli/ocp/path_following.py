@@ -6,12 +6,13 @@ controller chooses; past path.end they see min(theta, end), so the path's last p
 theta would make speed_min infeasible there). An optional speed_weight*(u_pf - speed_ref)^2 joins the
 stage cost.
 
-The warm start (``hold_path_variable``) keeps the path variable's predicted values where they were instead
-of shifting them by one stage with the rest of the solution. Near a path's end the NLP has several local
-minima (brake early behind a slowing reference, or late towards a reference that has already stopped at the
-end point); the shifted previous plan keeps the closed loop in the late one. On the bike benchmark (N 20,
-end 2 pi) the shifted start strayed 0.148 m from the path, the held one 0.011 m (do-mpc and HILO-MPC, which
-start from the unshifted previous solution: 0.010-0.021 m).
+The warm start (``hold_path_variable``, applied by ocp/warm_start.py once the previous plan reaches the path's
+end) keeps the path variable's predicted values where they were instead of shifting them by one stage with the
+rest of the solution. Near a path's end the NLP has several local minima (brake early behind a slowing
+reference, or late towards a reference that has already stopped at the end point); the shifted previous plan
+keeps the closed loop in the late one. On the bike benchmark (N 20, end 2 pi) the shifted start strayed 0.18 m
+from the path, the held one 0.011 m (do-mpc and HILO-MPC, which start from the unshifted previous solution:
+0.010-0.021 m).
 """
 
 from __future__ import annotations

@@ -102,6 +102,11 @@ class Transcription:
             self._margin_rows(*m) for m in self._margins]))])
         self.equality = [bool(lo == hi) for lo, hi in zip(self.lbg, self.ubg)]
 
+    @property
+    def step_function(self) -> ca.Function | None:
+        """The explicit step F(x, z, u, p, t0, dt) of each interval; None with collocation."""
+        return self._step
+
     @staticmethod
     def _margin_rows(g, lb, ub):
         """How far each finite side of the rows lies inside its bound (negative: violated)."""
