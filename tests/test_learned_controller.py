@@ -217,3 +217,49 @@ def test_a_law_exported_to_onnx_and_read_back_drives_the_same_loop(tmp_path):
     a, b = (np.array([[float(v) for v in row.values()] for row in csv.DictReader(open(tmp_path / d / "trajectory.csv"))
                       if row["u"]]) for d in ("o", "o2"))
     assert a.shape == b.shape and np.max(np.abs(a - b)) < 1e-12
+
+
+UNDER_KF = SMD_MODEL.replace("  x0: {x0: 10", "  outputs: {y: {expr: x0}}\n  x0: {x0: 10") + """\
+LEARNED_AND_CONTROLLER
+estimator: {type: kf, x0: {x0: 9, x1: 1}, P0: [1, 1], Q: [1.0e-6, 1.0e-6], R: 1.0e-4}
+simulation: {steps: 80, noise: {measurement: {y: 0.01}, seed: 3}}
+"""
+LQR_TEACHER = "{type: lqr, Q: [100, 100], R: 10}"
+
+
+def test_compare_runs_the_teacher_under_the_same_estimator_and_asks_it_at_the_estimates(tmp_path):
+    """A law learned from an LQR, run under a Kalman filter that measures x0 alone (noisy). The comparison's
+    teacher loop is the loop of a spec whose controller is that LQR, under the same filter and noise; its
+    inputs along the learned loop are the LQR's (scipy's Riccati equation on the exactly sampled model) at the
+    filter's estimates, which the learned law was given."""
+    import scipy.linalg as sl
+
+    learned = (f"learned:\n  law:\n    type: ann\n    inputs: [x0, x1]\n    outputs: [u]\n    layers: [8]\n"
+               f"    epochs: 30\n    teacher:\n      controller: {LQR_TEACHER}\n"
+               f"      samples: {{grid: 5, box: {{x0: [-2, 12], x1: [-6, 6]}}, kind: states}}\n"
+               f"controller: {{type: learned, law: law, compare: true}}")
+    (tmp_path / "learned.yaml").write_text(UNDER_KF.replace("LEARNED_AND_CONTROLLER", learned))
+    (tmp_path / "teacher.yaml").write_text(UNDER_KF.replace("LEARNED_AND_CONTROLLER", f"controller: {LQR_TEACHER}"))
+    for name in ("learned", "teacher"):
+        r = cli("run", tmp_path / f"{name}.yaml", "--out", tmp_path / name, "--no-plots")
+        assert r.exit_code == 0, r.output
+    c = json.loads((tmp_path / "learned" / "summary.json").read_text())["comparison"]
+    t = json.loads((tmp_path / "teacher" / "summary.json").read_text())
+    assert c["teacher_estimator"] == "kf"
+    assert c["teacher_closed_loop_cost"] == pytest.approx(t["closed_loop_cost"], rel=1e-12)
+    for n in ("x0", "x1"):
+        assert c["teacher_final_state"][n] == pytest.approx(t["final_state"][n], rel=1e-12, abs=1e-12)
+    # the LQR's gain from scipy, on the model sampled exactly (zero-order hold)
+    A, B = np.array([[0.0, 1.0], [-2.0, -0.8]]), np.array([[0.0], [1.0]])
+    M = sl.expm(np.block([[A, B], [np.zeros((1, 3))]]) * 0.015)
+    Ad, Bd = M[:2, :2], M[:2, 2:]
+    Q, R = np.diag([100.0, 100.0]), np.array([[10.0]])
+    P = sl.solve_discrete_are(Ad, Bd, Q, R)
+    K = np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    with open(tmp_path / "learned" / "trajectory.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["u"]]
+    est = np.array([[float(r["est_x0"]), float(r["est_x1"])] for r in rows])
+    true = np.array([[float(r["x0"]), float(r["x1"])] for r in rows])
+    u = np.array([float(r["u"]) for r in rows])
+    assert np.abs(est - true).max() > 0.05  # the filter's estimates are not the states
+    assert c["max_input_difference"] == pytest.approx(np.abs(-(est @ K.T).ravel() - u).max(), rel=1e-5)

@@ -138,10 +138,12 @@ def build_problem(spec: Spec, smap: SourceMap, path: Path, sha256: str, function
     return problem
 
 
-def teacher_problem(problem: Problem, name: str, teacher) -> Problem:
+def teacher_problem(problem: Problem, name: str, teacher, estimator: bool = False) -> Problem:
     """The problem a teacher controller runs in: the spec with the teacher as its controller (its errors
     located under learned.<name>.teacher.controller), or another spec file of the same folder, whose model
-    must have the spec's states and inputs. Components trained on teachers are left out of it."""
+    must have the spec's states and inputs. Components trained on teachers are left out of it. An inline
+    teacher sees the true state (its samples are the law at the plant's states) unless ``estimator``: then
+    it keeps the spec's estimator, as the learned controller's loop has it (loop/compare.py)."""
     from hilo_cli.errors import SpecError, dotted, rebase
     from hilo_cli.load.data_files import resolve
     from hilo_cli.load.source_map import RebasedMap
@@ -164,7 +166,8 @@ def teacher_problem(problem: Problem, name: str, teacher) -> Problem:
                             problem.smap.locate(where + ("file",)), dotted(where + ("file",)))
         return tp
     keep = {k: v for k, v in problem.spec.learned.items() if v.teacher is None}
-    spec2 = problem.spec.model_copy(update={"controller": teacher.controller, "estimator": None, "learned": keep})
+    spec2 = problem.spec.model_copy(update={"controller": teacher.controller, "learned": keep,
+                                            "estimator": problem.spec.estimator if estimator else None})
     trained = {k: v for k, v in problem.trained.items() if k in keep}
     try:
         return build_problem(spec2, RebasedMap(problem.smap, "controller", where + ("controller",)), problem.path,
