@@ -2,11 +2,14 @@
 ("box") problem and on path following, in one run on one machine.
 
     python3 -m venv bench/.venv && bench/.venv/bin/pip install -e . -r bench/requirements.txt
-    bench/.venv/bin/python bench/nmpc_peers.py [--only bike|path] [--tools hilo,rockit,...]
+    bench/.venv/bin/python bench/nmpc_peers.py [--only bike|path|cstr|cstr_robust|cartpole] [--tools hilo,rockit,...]
+                                                [--rounds N]
 
-Every tool's controller runs the same closed loop against the same CVODES plant. Per problem and tool it
-prints the setup time, the median and max wall time of a closed-loop step (the whole call that turns x into
-u, Python included), the solver iterations, the steps whose solve failed (where the tool tells), the
+Every tool's controller runs the same closed loop against the same CVODES plant, ``--rounds`` times (default
+3), the tools taking turns. Per problem and tool it prints the setup time (the first round's), the median over
+the rounds of the median wall time of a closed-loop step (the whole call that turns x into u, Python
+included), the rounds' medians (their spread: the shared 2-core machine moves a tool's time by up to 1.6x
+between runs), the max, the solver iterations, the steps whose solve failed (where the tool tells), the
 closed-loop cost (set point: sum of 10 (v - 2)^2; path:
 the same path-following stage cost, evaluated with each tool's own path variable where it has one, and the
 largest distance to the path) and the worst input-bound violation, then hilo's speed ratio to each peer.
@@ -34,7 +37,7 @@ HILO_CONFIGS = {
     # SQP at 100 steps and more, IPOPT on a failed step), and under IPOPT
     "hilo auto (shipped spec)": ["controller.solver.name=auto"],
     "hilo (shipped spec, ipopt)": ["controller.solver.name=ipopt"],
-    "hilo ipopt rk4": ["model.discretization.method=rk4"],
+    "hilo ipopt rk4": ["model.discretization.method=rk4", "controller.solver.name=ipopt"],
     "hilo fatrop rk4": ["model.discretization.method=rk4", "controller.solver.name=fatrop"],
     "hilo sqp rk4": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod"],
     "hilo sqp rk4 compiled": ["model.discretization.method=rk4", "controller.solver.name=sqpmethod",
@@ -88,6 +91,32 @@ def common_steps(Xa, Xb, tol: float = 1e-6) -> int:
     return int(apart[0]) if len(apart) else len(Xa)
 
 
+def interleaved(prob, makers: dict, rounds: int) -> dict:
+    """Each tool's loop ``rounds`` times, the tools taking turns (so that a slow spell of the shared machine hits
+    all of them); per tool the last round's result with "median" the median of the rounds' medians, "rounds"
+    those medians and "all_times" every round's step times. A tool that fails is reported and dropped."""
+    out: dict = {}
+    for _ in range(max(rounds, 1)):
+        for name, make in makers.items():
+            if name in out and out[name] is None:
+                continue
+            try:
+                r = run(prob, make)
+            except Exception as e:  # a peer that cannot do the problem is reported, not fatal
+                print(f"{name:40s} failed: {str(e).splitlines()[0][:100]}")
+                out[name] = None
+                continue
+            prev = out.get(name)
+            r["rounds"] = (prev["rounds"] if prev else []) + [r["median"]]
+            r["all_times"] = (prev["all_times"] if prev else []) + [r["times"]]
+            r["setup"] = prev["setup"] if prev else r["setup"]  # the first round's (caches cold)
+            out[name] = r
+    for r in out.values():
+        if r is not None:
+            r["median"] = statistics.median(r["rounds"])
+    return {k: v for k, v in out.items() if v is not None}
+
+
 def run(prob, make):
     t0 = time.perf_counter()
     ctrl = make()
@@ -123,7 +152,7 @@ def run(prob, make):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", choices=["bike", "path", "cstr", "cstr_robust", "cartpole"])
-    ap.add_argument("--rounds", type=int, default=3, help="rounds of the iterating problems (interleaved)")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of each problem (the tools interleaved)")
     ap.add_argument("--tools", help="comma-separated name prefixes, e.g. hilo,rockit")
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
@@ -139,22 +168,17 @@ def main() -> None:
         return
     for prob in ([BIKE] if args.only == "bike" else [PATH] if args.only == "path" else [BIKE, PATH]):
         print(f"\n== {prob.name}: N {prob.N}, dt {prob.dt}, {prob.steps} steps ==")
-        print(f"{'tool':40s} {'setup s':>8s} {'med ms':>8s} {'max ms':>8s} {'iters':>6s} {'fails':>5s} {'cost':>12s} "
-              f"{'viol':>8s}  outcome")
-        results = {}
-        for name, make in peers(prob).items():
-            if args.tools and not any(name.lower().startswith(t.strip().lower()) for t in args.tools.split(",")):
-                continue
-            try:
-                r = run(prob, make)
-            except Exception as e:  # a peer that cannot do the problem is reported, not fatal
-                print(f"{name:40s} failed: {str(e).splitlines()[0][:100]}")
-                continue
-            results[name] = r
+        print(f"{'tool':40s} {'setup s':>8s} {'med ms':>8s} {'rounds ms':>13s} {'max ms':>8s} {'iters':>6s} "
+              f"{'fails':>5s} {'cost':>12s} {'viol':>8s}  outcome")
+        makers = {name: make for name, make in peers(prob).items()
+                  if not args.tools or any(name.lower().startswith(t.strip().lower()) for t in args.tools.split(","))}
+        results = interleaved(prob, makers, args.rounds)
+        for name, r in results.items():
             its = "-" if r["iters"] is None else str(r["iters"])
             fails = "?" if r["failed"] is None else str(r["failed"])
-            print(f"{name:40s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {r['max'] * 1e3:8.3f} {its:>6s} "
-                  f"{fails:>5s} {r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
+            spread = f"{min(r['rounds']) * 1e3:.3f}-{max(r['rounds']) * 1e3:.3f}"
+            print(f"{name:40s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {spread:>13s} {r['max'] * 1e3:8.3f} "
+                  f"{its:>6s} {fails:>5s} {r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
         # only hilo configurations that solved every step count; converged ones and real-time iterations
         # (one QP per sample, not converged) are compared separately
         for label, pick in (("converged", lambda k: "RTI" not in k), ("real-time iteration", lambda k: "RTI" in k)):
@@ -171,7 +195,8 @@ def main() -> None:
                 print(f"  {k:38s} {v['median'] / hilo[best]['median']:7.1f}x   cost rel. {rel:.1e} ({same})")
                 n = common_steps(v["X"], hilo[best]["X"])
                 if rel > 1e-3 and n >= 10:  # where the loops part, the speed over the steps they share
-                    ratio = statistics.median(v["times"][:n]) / statistics.median(hilo[best]["times"][:n])
+                    ratio = statistics.median(statistics.median(t[:n]) for t in v["all_times"]) / \
+                        statistics.median(statistics.median(t[:n]) for t in hilo[best]["all_times"])
                     print(f"  {'':38s} {ratio:7.1f}x"
                           f"   over the first {n} steps, where both loops are the same (states within 1e-6)")
 

@@ -1,6 +1,7 @@
 """NMPC problems whose NLP must iterate (bench/nmpc_peers.py --only cstr|cstr_robust|cartpole): hilo's modes
-against do-mpc on its own CSTR example (nominal and multi-stage robust) and against do-mpc and rockit (IPOPT,
-FATROP) on a cart-pole swing-up, interleaved and repeated.
+against do-mpc on its own CSTR example (nominal and multi-stage robust), against rockit (IPOPT, FATROP) on the
+nominal CSTR (bench/peers/cstr_rockit.py; rockit has no scenario tree, and FATROP's stage structure is a chain,
+not a tree) and against do-mpc and rockit on a cart-pole swing-up, interleaved and repeated.
 
 Every contender runs the same closed loop on one plant per problem (do-mpc's CVODES simulator for the CSTR,
 the cart-pole module's CVODES plant), timed as the whole call that turns x into u (Python included). A round
@@ -28,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 import cartpole  # noqa: E402
 import cstr_dompc  # noqa: E402
+import cstr_rockit  # noqa: E402
 
 
 class HiloStep:
@@ -103,7 +105,8 @@ HILO_MODES = {  # name -> overrides (the spec's own settings otherwise: solver a
 
 PROBLEMS = {
     "cstr": dict(spec="problems/cstr_nominal.yaml", loop=cstr_loop, reference="do-mpc",
-                 peers={"do-mpc": lambda: DoMpcCstr(False)}, skip=("hilo fatrop",)),
+                 peers={"do-mpc": lambda: DoMpcCstr(False), "rockit ipopt": lambda: cstr_rockit.RockitCstr("ipopt"),
+                        "rockit fatrop": lambda: cstr_rockit.RockitCstr("fatrop")}, skip=("hilo fatrop",)),
     "cstr_robust": dict(spec="problems/cstr_robust.yaml", loop=cstr_loop, reference="do-mpc",
                         peers={"do-mpc": lambda: DoMpcCstr(True)}, skip=("hilo fatrop",)),
     "cartpole": dict(spec="problems/cartpole_swingup.yaml", loop=cartpole_loop, reference="rockit fatrop",

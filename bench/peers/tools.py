@@ -16,7 +16,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from problems import Problem, bike_rhs, rk4_step
+from problems import Problem, bike_rhs, rk4, rk4_step
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -195,6 +195,9 @@ class RockitTool:
         self.xs = np.tile(np.append(prob.x0, 0.0) if pathf else prob.x0, (N + 1, 1)).T
         self.us = np.zeros((3 if pathf else 2, N))
         self.pathf, self.theta, self.shift_path = pathf, 0.0, shift_path
+        self.end = prob.path["end"] if pathf else np.inf
+        rhs = (lambda x, u: ca.vertcat(bike_rhs(x[:4], u[:2]), u[2])) if pathf else bike_rhs
+        self.tail = rk4(rhs, self.nx, 3 if pathf else 2, dt)
         self._iters = -1
         self.ocp = ocp
 
@@ -202,14 +205,16 @@ class RockitTool:
         xx = np.append(x, self.theta) if self.pathf else x
         us, xs = self.fn(xx, self.xs, self.us)
         us, xs = np.array(us), np.array(xs)
-        # warm start: the solution shifted by one interval, the path variable's plan held where it was, as
-        # hilo's warm start does (ocp/path_following.py: shifted, it leads the loop into the late local minimum
-        # near the path's end; do-mpc and HILO-MPC start from the unshifted solution). RockitTool(..., shift_path=
-        # True) shifts it too, as this wrapper did before 2026-12-22 (cost 7.91, 0.137 m from the path)
-        held = xs[4].copy() if self.pathf and not self.shift_path else None
+        # warm start as hilo's (ocp/warm_start.py): the solution shifted by one interval, x_N simulated from the
+        # shifted x_{N-1} and u_{N-1}; the path variable's plan held where it was once it reaches the path's end
+        # (shifted there, it leads the loop into the late local minimum). RockitTool(..., shift_path=True) shifts
+        # everything and keeps x_N, as this wrapper did before 2026-12-22 (cost 7.91, 0.137 m from the path)
+        held = xs[4].copy() if self.pathf and not self.shift_path and xs[4, -1] >= self.end else None
         self.xs = np.hstack([xs[:, 1:], xs[:, -1:]])
         if held is not None:
             self.xs[4] = held
+        if not self.shift_path:
+            self.xs[:, -1] = np.array(self.tail(self.xs[:, -2], us[:, -1])).ravel()
         self.us = np.hstack([us[:, 1:], us[:, -1:]])
         if self.pathf:
             self.theta = float(xs[4, 1])
