@@ -12,7 +12,8 @@ stage keeps its own. Two refinements:
   local minima, and the shifted start keeps the closed loop in the worse one (bike, N 20: 0.18 m from the
   path against 0.011 m). Before that the NLP has one minimum and both starts reach it (the same closed loop,
   states within 1e-7, on the bike for the first 124 samples), but the held start, one stage behind the shifted
-  states, costs its SQP twice the iterations (6.3 against 3.1 a step).
+  states, costs its SQP twice the iterations (6.3 against 3.1 a step). The tail still simulates all of x_N,
+  the held path variable's last value too.
 
 Collocation, single shooting, scenario trees, free sampling times and algebraic states keep the plain shift.
 """
