@@ -6,7 +6,8 @@
                                                 [--rounds N]
 
 Every tool's controller runs the same closed loop against the same CVODES plant, ``--rounds`` times (default
-3), the tools taking turns. Per problem and tool it prints the setup time (the first round's), the median over
+3), the tools taking turns. Per problem and tool it prints the setup time of the first round (with an empty
+compile cache: generating and compiling C included, where a mode compiles) and of the later ones, the median over
 the rounds of the median wall time of a closed-loop step (the whole call that turns x into u, Python
 included), the rounds' medians (their spread: the shared 2-core machine moves a tool's time by up to 1.6x
 between runs), the max, the solver iterations, the steps whose solve failed (where the tool tells), the
@@ -21,6 +22,7 @@ import argparse
 import os
 import statistics
 import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -109,11 +111,13 @@ def interleaved(prob, makers: dict, rounds: int) -> dict:
             prev = out.get(name)
             r["rounds"] = (prev["rounds"] if prev else []) + [r["median"]]
             r["all_times"] = (prev["all_times"] if prev else []) + [r["times"]]
-            r["setup"] = prev["setup"] if prev else r["setup"]  # the first round's (caches cold)
+            r["setups"] = (prev["setups"] if prev else []) + [r["setup"]]
             out[name] = r
     for r in out.values():
         if r is not None:
             r["median"] = statistics.median(r["rounds"])
+            r["first_setup"] = r["setups"][0]  # with an empty compile cache: compiling included
+            r["setup"] = statistics.median(r["setups"][1:] or r["setups"])
     return {k: v for k, v in out.items() if v is not None}
 
 
@@ -168,17 +172,19 @@ def main() -> None:
         return
     for prob in ([BIKE] if args.only == "bike" else [PATH] if args.only == "path" else [BIKE, PATH]):
         print(f"\n== {prob.name}: N {prob.N}, dt {prob.dt}, {prob.steps} steps ==")
-        print(f"{'tool':40s} {'setup s':>8s} {'med ms':>8s} {'rounds ms':>13s} {'max ms':>8s} {'iters':>6s} "
-              f"{'fails':>5s} {'cost':>12s} {'viol':>8s}  outcome")
+        print(f"{'tool':40s} {'first-run s':>11s} {'setup s':>8s} {'med ms':>8s} {'rounds ms':>13s} {'max ms':>8s} "
+              f"{'iters':>6s} {'fails':>5s} {'cost':>12s} {'viol':>8s}  outcome")
         makers = {name: make for name, make in peers(prob).items()
                   if not args.tools or any(name.lower().startswith(t.strip().lower()) for t in args.tools.split(","))}
+        os.environ["HILO_CACHE_DIR"] = tempfile.mkdtemp(prefix="hilo-bench-cache-")  # the first round compiles
         results = interleaved(prob, makers, args.rounds)
         for name, r in results.items():
             its = "-" if r["iters"] is None else str(r["iters"])
             fails = "?" if r["failed"] is None else str(r["failed"])
             spread = f"{min(r['rounds']) * 1e3:.3f}-{max(r['rounds']) * 1e3:.3f}"
-            print(f"{name:40s} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {spread:>13s} {r['max'] * 1e3:8.3f} "
-                  f"{its:>6s} {fails:>5s} {r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}", flush=True)
+            print(f"{name:40s} {r['first_setup']:11.2f} {r['setup']:8.2f} {r['median'] * 1e3:8.3f} {spread:>13s} "
+                  f"{r['max'] * 1e3:8.3f} {its:>6s} {fails:>5s} {r['cost']:12.6g} {r['viol']:8.1e}  {r['quality']}",
+                  flush=True)
         # only hilo configurations that solved every step count; converged ones and real-time iterations
         # (one QP per sample, not converged) are compared separately
         for label, pick in (("converged", lambda k: "RTI" not in k), ("real-time iteration", lambda k: "RTI" in k)):

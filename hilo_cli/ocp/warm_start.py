@@ -55,9 +55,7 @@ class WarmStart:
 
     def w_map(self, w_prev: np.ndarray) -> np.ndarray:
         """The map of the variables for a start from ``w_prev``."""
-        if self.held is None:
-            return self.shifted
-        if self._end is None or self._theta_end is None:
+        if self.held is None or self._end is None or self._theta_end is None:
             return self.shifted
         near = w_prev[self._theta_end] * self._scale[self._theta_end] >= self._end
         return self.held if near else self.shifted
