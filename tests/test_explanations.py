@@ -1,7 +1,8 @@
 """Explanations for a newcomer: x0 and u0 against their bounds (located spec errors before the loop), the likely
-cause of an infeasible first step (a feasibility solve, checked against the reachable set computed by hand), and
+cause of the first infeasible step (a feasibility solve, checked against the reachable set computed by hand), and
 solver statuses in words in summary.json and on the terminal."""
 
+import csv
 import json
 import math
 import re
@@ -101,6 +102,33 @@ def test_a_start_too_far_out_names_the_bound_it_cannot_get_back_to(tmp_path):
     assert cause["stages"] == [1]
     assert cause["needs"] == pytest.approx(_decay(160, -10, 0.5) - 140, rel=1e-5)
     assert "likely cause: the bound T_R <= 140 (model.states.T_R.max) cannot be met at k = 1" in r.output
+
+
+def test_a_later_failed_step_names_the_measured_state_and_the_bound_it_cannot_get_back_to(tmp_path):
+    """The plant heats more than the controller's model knows (drift_above_max.yaml): T_R passes 140 while the
+    NMPC still brings its model back below; the first step whose measured T_k the largest cooling cannot bring
+    under 140 within one step fails. Its diagnosis names that step, the measured state outside its bound, and
+    the bound, off by the exact one-step decay of the model from T_k minus 140."""
+    path = HERE / "drift_above_max.yaml"
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "o"), "--no-plots", "--quiet"])
+    assert r.exit_code == 1, r.output
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    d = s["failed_step_diagnosis"]
+    k = d["step"]
+    assert s["first_step_diagnosis"] is None and k > 0 and not s["steps"][k]["success"]
+    assert all(st["success"] for st in s["steps"][:k])
+    rows = list(csv.DictReader((tmp_path / "o" / "trajectory.csv").open()))
+    T_k = float(rows[k]["T_R"])
+    assert _decay(T_k, -10, 0.5) > 140 >= _decay(float(rows[k - 1]["T_R"]), -10, 0.5)  # the first that cannot
+    assert d["t"] == pytest.approx(0.5 * k) and d["feasible"] is False and len(d["causes"]) == 1
+    assert d["outside"] == [{"state": "T_R", "value": pytest.approx(T_k, rel=1e-12), "side": "max", "bound": 140.0,
+                             "spec": "model.states.T_R.max"}]
+    cause = d["causes"][0]
+    assert cause["what"] == "the bound T_R <= 140" and cause["spec"] == "model.states.T_R.max"
+    assert cause["stages"] == [1] and cause["needs"] == pytest.approx(_decay(T_k, -10, 0.5) - 140, rel=1e-5)
+    assert f"step {k} (t = {0.5 * k:g}): the measured state is outside its bounds: T_R = {T_k:.6g} is above its " \
+           "max 140 (model.states.T_R.max); likely cause: the bound T_R <= 140 (model.states.T_R.max) cannot be " \
+           "met at k = 1" in r.output
 
 
 def test_an_unreachable_terminal_constraint_is_named(tmp_path):

@@ -379,11 +379,14 @@ class NMPC(ControllerKind):
         self.mode = f"ipopt (from step {self._demotion.at_step}: {fast} failed {DEMOTE_FAILURES} of " \
                     f"{DEMOTE_WINDOW} steps)"
 
+    def last_parameters(self) -> np.ndarray:
+        """The NLP's parameters at the last solve: its state, the model's parameters, its time and input before."""
+        return self.tr.parameters(self._x0, self.model.p_values, self._t0, self._u_prev0)
+
     def predicted_states(self) -> np.ndarray:
         """The states x_0..x_N of the last solution, (N + 1) x nx."""
         if self.tr.single:
-            p = self.tr.parameters(self._x0, self.model.p_values, self._t0, self._u_prev0)
-            return np.array(self.tr.states(self.last_solution, p)).T
+            return np.array(self.tr.states(self.last_solution, self.last_parameters())).T
         X = self.last_solution[self.tr.x_idx] * self.tr.w_scale[self.tr.x_idx]
         return np.vstack([self._x0, X]) if self.tr.fix_x0 else X
 

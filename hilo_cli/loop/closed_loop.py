@@ -39,7 +39,7 @@ class LoopResult:
     model_error: np.ndarray | None = None  # steps x nx: plant's x_{k+1} minus the model's prediction from x_k, u_k
     estimator_times: np.ndarray | None = None  # per step: the estimator's update and prediction, seconds
     estimator_failures: int = 0  # steps whose estimator failed (an unsolved window; its estimate was used)
-    diagnosis: dict | None = None  # a failed first solve: its likely cause (loop/infeasibility.py)
+    diagnosis: dict | None = None  # the first failed solve: its likely cause (loop/infeasibility.py)
 
     @property
     def steps(self) -> int:
@@ -203,8 +203,8 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
             if controller is not None:
                 u, info = controller.solve(x_seen, t, z)
                 trace.infos.append(info)
-                if k == 0 and not info.success:
-                    diagnosis = _diagnose(problem, controller, x_seen)
+                if diagnosis is None and not info.success:
+                    diagnosis = _diagnose(problem, controller, k, t, x_seen)
                 if not info.success and sim.on_solver_failure == "stop":
                     status = "solver_failure"
                     message = f"the solver failed at step {k} (t = {t:g}): {info.status}"
@@ -259,12 +259,12 @@ def _run(problem: Problem, on_step, controller, stop: _StopRequest, checkpoint=N
                         estimator_times=times, estimator_failures=failures, diagnosis=diagnosis)
 
 
-def _diagnose(problem: Problem, controller, x: np.ndarray) -> dict | None:
-    """Why the first solve failed, where the controller has an NLP to ask (NMPC)."""
-    from hilo_cli.loop.infeasibility import diagnose_first_step
+def _diagnose(problem: Problem, controller, k: int, t: float, x: np.ndarray) -> dict | None:
+    """Why the run's first failed solve (step k) failed, where the controller has an NLP to ask (NMPC)."""
+    from hilo_cli.loop.infeasibility import diagnose_step
 
     try:
-        return diagnose_first_step(problem, controller, x)
+        return diagnose_step(problem, controller, k, t, x)
     except Exception as e:  # noqa: BLE001 - an explanation must never cost the run its results
-        return {"feasible": None, "causes": [], "words": f"the feasibility check failed ({type(e).__name__}: "
-                f"{str(e).strip()[:120]})"}
+        return {"step": k, "t": float(t), "feasible": None, "causes": [], "outside": [],
+                "words": f"the feasibility check failed ({type(e).__name__}: {str(e).strip()[:120]})"}

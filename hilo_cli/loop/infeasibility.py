@@ -1,9 +1,10 @@
-"""Why the first solve of an NMPC failed: its NLP solved once more as a feasibility problem, in which every
-state bound, path, terminal and rate constraint and the largest slack of a soft constraint may be relaxed at a
-cost (the sum of the relaxations, in the variables' units), while the model's equations, x_0 = the measured
-state, the inputs' bounds and the intervals stay hard. The rows the cheapest relaxation needs are the likely
-cause, named by their spec text; none needed means the problem was feasible and the solver failed for another
-reason (its status says which). This runs once, only after a failed first step."""
+"""Why a solve of an NMPC failed: its NLP solved once more as a feasibility problem, in which every state
+bound, path, terminal and rate constraint and the largest slack of a soft constraint may be relaxed at a cost
+(the sum of the relaxations, in the variables' units), while the model's equations, x_0 = the measured state,
+the inputs' bounds and the intervals stay hard. The rows the cheapest relaxation needs are the likely cause,
+named by their spec text; none needed means the problem was feasible and the solver failed for another reason
+(its status says which). A measured state outside its own bounds is named too: the plant (or the estimate)
+left the range the controller's model keeps it in. This runs once a run, after its first failed step."""
 
 from __future__ import annotations
 
@@ -167,19 +168,43 @@ def _elastic(tr, w0: np.ndarray, p: np.ndarray):
     return str(stats.get("return_status")), bool(stats.get("success")), out
 
 
-def diagnose_first_step(problem, controller, x: np.ndarray) -> dict | None:
-    """The likely cause of a failed first solve of an NMPC (None for a controller without a transcription):
-    {feasible, causes: [{what, spec, needs, stages}], words}."""
+def _outside(problem, x: np.ndarray) -> list[dict]:
+    """The measured states outside their own bounds (by more than round-off)."""
+    cm = problem.controller_model
+    lb, ub = cm.bounds["x"]
+    out = []
+    for j, v in enumerate(np.asarray(x, float)):
+        for side, bound, over in (("max", ub[j], v - ub[j]), ("min", lb[j], lb[j] - v)):
+            if over > 1e-9 * (1.0 + abs(bound)):
+                out.append({"state": cm.states[j], "value": float(v), "side": side, "bound": float(bound),
+                            "spec": f"model.states.{cm.states[j]}.{side}"})
+    return out
+
+
+def diagnose_step(problem, controller, k: int, t: float, x: np.ndarray) -> dict | None:
+    """The likely cause of the failed solve of step ``k`` (at time ``t``) from the measured state ``x``, with
+    the parameters that solve had (None for a controller without an NLP):
+    {step, t, feasible, causes: [{what, spec, needs, stages}], outside: [{state, value, side, bound, spec}],
+    words}."""
     tr = getattr(controller, "tr", None)
     w0 = getattr(controller, "last_solution", None)
-    if tr is None or w0 is None or not hasattr(tr, "nlp") or problem.objective is None:
+    if tr is None or w0 is None or not hasattr(tr, "nlp") or problem.objective is None or \
+            not hasattr(controller, "last_parameters"):
         return None
-    cm, m = problem.controller_model, problem.model
-    xc = np.concatenate([np.asarray(x, float), cm.x0[m.nx:]])
-    p = tr.parameters(xc, cm.p_values, 0.0, cm.u_before) if hasattr(tr, "parameters") else \
-        np.concatenate([xc, cm.p_values, [0.0]])
+    found = _diagnosis(problem, tr, np.asarray(w0, float), controller.last_parameters())
+    outside = _outside(problem, x)
+    found.update(step=int(k), t=float(t), outside=outside)
+    if outside:
+        said = "; ".join(f"{o['state']} = {o['value']:.6g} is {'above' if o['side'] == 'max' else 'below'} its "
+                         f"{o['side']} {o['bound']:g} ({o['spec']})" for o in outside)
+        found["words"] = f"the measured state is outside its bounds: {said}; {found['words']}"
+    return found
+
+
+def _diagnosis(problem, tr, w0: np.ndarray, p: np.ndarray) -> dict:
+    """{feasible, causes, words} of the NLP at parameters ``p``, its feasibility solve started at ``w0``."""
     try:
-        status, ok, relaxed = _elastic(tr, np.asarray(w0, float), p)
+        status, ok, relaxed = _elastic(tr, w0, p)
     except RuntimeError as e:  # an evaluation error at the failed point: no diagnosis, say so
         return {"feasible": None, "causes": [], "words": f"the feasibility check could not run ({str(e)[:120]})"}
     if not ok:

@@ -1,5 +1,5 @@
 """summary.json's words for a newcomer: the model's unit of time, what each solver status of the run means
-for this spec and what to try (loop/status_words.py), and the likely cause of a failed first solve
+for this spec and what to try (loop/status_words.py), and the likely cause of the run's first failed solve
 (loop/infeasibility.py). Kept apart from the other summary keys."""
 
 from __future__ import annotations
@@ -25,21 +25,25 @@ def solver_statuses(problem: Problem, res: LoopResult) -> dict | None:
 
 
 def explanations(problem: Problem, res: LoopResult) -> dict:
+    diag = res.diagnosis
     return {"time_unit": problem.model.time_unit,
             "solver_statuses": solver_statuses(problem, res),
-            "first_step_diagnosis": res.diagnosis}
+            "failed_step_diagnosis": diag,
+            "first_step_diagnosis": diag if diag is not None and diag.get("step") == 0 else None}
 
 
 def failure_lines(summary: dict) -> list[str]:
-    """What the terminal says after a failed run: each failed status in words, then the first step's likely
-    cause."""
+    """What the terminal says after a failed run: each failed status in words, then the first failed step's
+    likely cause."""
     lines = []
     for status, e in (summary.get("solver_statuses") or {}).items():
         if e["success"]:
             continue
         steps = f"{e['steps']} step{'s' if e['steps'] != 1 else ''}, the first k = {e['first_step']}"
         lines.append(f"  {status} ({steps}): {e['meaning']}" + (f". Try: {e['try']}" if e.get("try") else ""))
-    diag = summary.get("first_step_diagnosis")
+    diag = summary.get("failed_step_diagnosis")
     if diag:
-        lines.append(f"  first step: {diag['words']}")
+        step = diag.get("step", 0)
+        where = "first step" if step == 0 else f"step {step} (t = {diag.get('t', 0.0):g})"
+        lines.append(f"  {where}: {diag['words']}")
     return lines
