@@ -1,7 +1,9 @@
-"""The shipped do-mpc CSTR and cart-pole swing-up problems against the peers' recorded closed loops.
+"""The shipped do-mpc CSTR, batch bioreactor and cart-pole swing-up problems against the peers' recorded closed
+loops.
 
-The references are the runs of bench/peers/cstr_dompc.py (do-mpc 5.1.2's CSTR example) and
-bench/peers/cartpole.py (rockit with IPOPT and FATROP, do-mpc), written to bench/results/*.csv by those
+The references are the runs of bench/peers/cstr_dompc.py (do-mpc 5.1.2's CSTR example),
+bench/peers/batch_dompc.py (do-mpc's batch bioreactor example) and bench/peers/cartpole.py (rockit with IPOPT
+and FATROP, do-mpc), written to bench/results/*.csv by those
 modules in the bench venv: the same OCPs built by the peers, on their own plants (do-mpc's simulator, or a
 CVODES plant of the module's own).
 """
@@ -95,3 +97,24 @@ def test_cartpole_swings_up_as_the_peers_do(peer):
     assert np.all(np.abs(res.X[30:, 1] - np.pi) < 0.15) and abs(res.X[-1, 1] - np.pi) < 0.005
     assert np.abs(res.U).max() == pytest.approx(10.0, abs=1e-6)
     assert np.abs(res.X[:, 0]).max() < 1.5
+
+
+BATCH_STATES = ("X_s", "S_s", "P_s", "V_s")
+
+
+@pytest.mark.parametrize("case", ["nominal", "robust"])
+def test_batch_bioreactor_is_dompcs_closed_loop(case):
+    """do-mpc's batch bioreactor example, nominal and as it ships (9 scenarios of Y_x and S_in, robust horizon 1),
+    written as specs with nothing but the example's own settings: hilo's closed loop lies within 1 % of each
+    state's range along do-mpc's loop and within 5 % of the feed's (the issue-14 measure of the robust CSTR).
+    The biomass rides on its bound 3.7 from step ~60 in both (the robust loops 4e-5 and 5e-4 below it); the
+    product at the end, what the objective maximizes, agrees to 1e-4 relative."""
+    spec = "batch_bioreactor" + ("_robust" if case == "robust" else "")
+    res = run_closed_loop(load_problem(PROBLEMS / f"{spec}.yaml", []))
+    assert res.success and res.steps == 100
+    X, U = recorded(f"batch_dompc_{case}.csv", BATCH_STATES, ("inp",))
+    assert np.all(np.abs(res.X - X).max(axis=0) / np.ptp(X, axis=0) < 0.01)
+    assert np.abs(res.U - U).max() / np.ptp(U) < 0.05
+    assert res.X[-1, 2] == pytest.approx(X[-1, 2], rel=1e-4)
+    for peak in (res.X[:, 0].max(), X[:, 0].max()):  # on the bound, never past it by more than the tolerance
+        assert 3.7 - 1e-3 < peak <= 3.7 + 1e-4

@@ -109,17 +109,25 @@ def build_model():
     return model
 
 
-def build_mpc(model, robust: bool, tol: float | None = None):
-    import do_mpc
-
-    mpc = do_mpc.controller.MPC(model)
+def collocation_settings(mpc, horizon: int, t_step: float, robust: bool, elements: int,
+                         tol: float | None = None) -> None:
+    """The settings do-mpc's examples share (this one and the batch bioreactor's): Radau collocation of degree 2
+    with ``elements`` finite elements a step, n_robust 1 where robust, IPOPT silent (``tol``: its tol)."""
     s = mpc.settings
-    s.n_horizon, s.t_step, s.n_robust, s.open_loop = N, DT, (1 if robust else 0), False
-    s.state_discretization, s.collocation_type, s.collocation_deg, s.collocation_ni = "collocation", "radau", 2, 1
+    s.n_horizon, s.t_step, s.n_robust, s.open_loop = horizon, t_step, (1 if robust else 0), False
+    s.state_discretization, s.collocation_type, s.collocation_deg = "collocation", "radau", 2
+    s.collocation_ni = elements
     s.store_full_solution = False
     s.nlpsol_opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0}
     if tol is not None:
         s.nlpsol_opts["ipopt.tol"] = tol
+
+
+def build_mpc(model, robust: bool, tol: float | None = None):
+    import do_mpc
+
+    mpc = do_mpc.controller.MPC(model)
+    collocation_settings(mpc, N, DT, robust, 1, tol)
     for name, val in SCALE.items():
         mpc.scaling["_x" if name in STATES else "_u", name] = val
     cost = (model.x["C_b"] - 0.6) ** 2
