@@ -131,6 +131,25 @@ def test_a_later_failed_step_names_the_measured_state_and_the_bound_it_cannot_ge
            "met at k = 1" in r.output
 
 
+def test_a_start_on_the_edge_of_feasibility_is_told_apart_from_a_feasible_one(tmp_path):
+    """edge_above_max.yaml: T_1 = 0.9 T_0 + Q_0 with Q_0 >= -10 ends 5e-5 past T_R <= 140, less than IPOPT's
+    feasibility tolerance of the bound's size, and IPOPT (bounds kept exactly) reports the NLP infeasible. The
+    diagnosis says it is feasible only on the edge and by how much: 0.9 T_0 - 10 - 140, exactly."""
+    path = HERE / "edge_above_max.yaml"
+    r = CliRunner().invoke(app, ["run", str(path), "--out", str(tmp_path / "o"), "--no-plots", "--quiet"])
+    assert r.exit_code == 1, r.output
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["steps"][0]["status"] == "Infeasible_Problem_Detected"
+    d = s["failed_step_diagnosis"]
+    assert d["feasible"] is True and d["causes"] == [] and len(d["edge"]) == 1
+    edge = d["edge"][0]
+    T0 = load_problem(path, []).model.x0[0]
+    assert edge["what"] == "the bound T_R <= 140" and edge["stages"] == [1]
+    assert edge["needs"] == pytest.approx(0.9 * T0 - 10 - 140, rel=1e-5)
+    assert "feasible only on the edge: the closest point still misses the bound T_R <= 140 " \
+           "(model.states.T_R.max) at k = 1 by 5e-05" in r.output
+
+
 def test_an_unreachable_terminal_constraint_is_named(tmp_path):
     """x(k+1) = A x + B u from rest: pos_N = sum_k (0.005 + 0.01 (N-1-k)) u_k, at most 0.25 for N = 10 and
     u <= 0.5, so 'pos >= 5' is off by 4.75 at k = 10."""

@@ -12,6 +12,7 @@ import casadi as ca
 import numpy as np
 
 STRUCTURAL = {"gap", "coll", "init", "alg"}  # the model's equations and x_0: never relaxed
+EDGE = 1e-7  # relaxations below EDGE (relative to the bound) are the feasibility solve's own round-off
 HARD_VARIABLES = {"u", "dt", "v"}  # actuator limits and the intervals stay as they are; v: collocation values
 BLOCKS = {  # constraint row kinds of the transcription -> (objective block, spec list, rows of the block used)
     "path0": ("path", "constraints", lambda c: c.uses_input),
@@ -125,7 +126,8 @@ def _kind(label_kind: str) -> str:
 
 def _elastic(tr, w0: np.ndarray, p: np.ndarray):
     """Solve the feasibility problem; returns (status, success, relaxations) with relaxations a list of
-    (where 'g' or 'w', index, amount in the variable's units, upper side)."""
+    (where 'g' or 'w', index, amount in the variable's units, upper side, on the edge: within 1e-6 of the
+    bound's size, which a solver's tolerance forgives)."""
     w, g, P = tr.nlp["x"], tr.nlp["g"], tr.nlp["p"]
     scale = np.asarray(getattr(tr, "w_scale", np.ones(len(tr.lbw))), float)
     eg = [i for i, (_, kind, _) in enumerate(tr.g.labels) if _kind(kind) not in STRUCTURAL]
@@ -142,7 +144,8 @@ def _elastic(tr, w0: np.ndarray, p: np.ndarray):
     lbw, ubw = tr.lbw.copy(), tr.ubw.copy()
     lbw[ew], ubw[ew] = -np.inf, np.inf
     opts = {"print_time": False, "error_on_fail": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 3000, "tol": 1e-9}}
+            "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 3000, "tol": 1e-9,
+                      "bound_relax_factor": 0.0}}  # exact bounds: IPOPT's default 1e-8 moved 140 by 1.4e-6
     nlp = {"x": ca.vertcat(w, lo, hi), "p": P, "f": ca.dot(ca.DM(weight), lo + hi), "g": rows}
     try:
         solver = ca.nlpsol("feasibility", "ipopt", nlp, {**opts, "expand": not tr.uses_rootfinder})
@@ -162,9 +165,9 @@ def _elastic(tr, w0: np.ndarray, p: np.ndarray):
     for m, (where, i) in enumerate([("g", i) for i in eg] + [("w", i) for i in ew]):
         unit = 1.0 if where == "g" else scale[i]
         bound = (ubr if s_hi[m] > s_lo[m] else lbr)[len(hg) + m]
-        amount = max(s_lo[m], s_hi[m]) * unit
-        if amount > 1e-6 * (1.0 + abs(bound * unit)):
-            out.append((where, i, float(amount), bool(s_hi[m] > s_lo[m])))
+        amount, size = max(s_lo[m], s_hi[m]) * unit, 1.0 + abs(bound * unit)
+        if amount > EDGE * size:  # below 1e-6 of the bound's size: on the edge, reported apart
+            out.append((where, i, float(amount), bool(s_hi[m] > s_lo[m]), bool(amount <= 1e-6 * size)))
     return str(stats.get("return_status")), bool(stats.get("success")), out
 
 
@@ -209,6 +212,24 @@ def _diagnosis(problem, tr, w0: np.ndarray, p: np.ndarray) -> dict:
         return {"feasible": None, "causes": [], "words": f"the feasibility check could not run ({str(e)[:120]})"}
     if not ok:
         return {"feasible": None, "causes": [], "words": f"the feasibility check did not converge ({status})"}
+    causes = _grouped(problem, tr, [r[:4] for r in relaxed if not r[4]])
+    if not causes:
+        edge = _grouped(problem, tr, [r[:4] for r in relaxed if r[4]])
+        words = "a point that keeps every bound and constraint exists (a feasibility solve found one): the " \
+            "problem is feasible from x0, and the solver stopped for the reason its status gives"
+        if edge:
+            missed = _listed(edge, " at {k} by {by}")
+            words = f"feasible only on the edge: the closest point still misses {missed}, within 1e-6 of its " \
+                "size; with no room inside the bounds an interior-point solver such as IPOPT (its bounds kept " \
+                "exactly) can report the problem infeasible. A soft constraint in place of the bound, or a " \
+                "margin, gives it room"
+        return {"feasible": True, "causes": [], "edge": edge, "words": words}
+    return {"feasible": False, "causes": causes,
+            "words": "likely cause: " + _listed(causes) + ", with the inputs within their bounds"}
+
+
+def _grouped(problem, tr, relaxed: list) -> list[dict]:
+    """The relaxations grouped by the spec row they belong to, the largest first: [{what, spec, needs, stages}]."""
     groups: dict = {}
     for where, i, amount, upper in relaxed:
         k, kind, j = (tr.g.labels if where == "g" else tr.w.labels)[i]
@@ -217,15 +238,12 @@ def _diagnosis(problem, tr, w0: np.ndarray, p: np.ndarray) -> dict:
         entry = groups.setdefault((what, spec), {"what": what, "spec": spec, "needs": 0.0, "stages": []})
         entry["needs"] = max(entry["needs"], amount)
         entry["stages"].append(int(k))
-    causes = sorted(groups.values(), key=lambda e: -e["needs"])
-    if not causes:
-        return {"feasible": True, "causes": [], "words": "a point that keeps every bound and constraint exists "
-                "(a feasibility solve found one): the problem is feasible from x0, and the solver stopped for "
-                "the reason its status gives"}
-    for c in causes:
+    for c in groups.values():
         c["stages"] = sorted(set(c["stages"]))
+    return sorted(groups.values(), key=lambda e: -e["needs"])
+
+
+def _listed(causes: list[dict], how: str = " cannot be met at {k}: it is off by {by}") -> str:
     parts = [f"{c['what']}" + (f" ({c['spec']})" if c["spec"] else "") +
-             f" cannot be met at {_stages(c['stages'])}: it is off by {c['needs']:.4g}" for c in causes[:3]]
-    more = f" (and {len(causes) - 3} more)" if len(causes) > 3 else ""
-    return {"feasible": False, "causes": causes,
-            "words": "likely cause: " + "; ".join(parts) + more + ", with the inputs within their bounds"}
+             how.format(k=_stages(c["stages"]), by=f"{c['needs']:.4g}") for c in causes[:3]]
+    return "; ".join(parts) + (f" (and {len(causes) - 3} more)" if len(causes) > 3 else "")
