@@ -237,6 +237,31 @@ def test_soft_rate_bounds_equal_the_augmented_qp_with_slacks():
     assert dU.max() > 0.11 and res.extra["max_slack"].max() > 0.01  # the slacks are used
 
 
+def test_move_suppression_alone_equals_the_augmented_qp():
+    """R: 0 with a rate cost on every input (DMC's move suppression, do-mpc's rterm without an input cost): the
+    QP stays strictly convex in the inputs, and the sparse, condensed and generated routes give the augmented
+    system's exact QP with R = 0 and the terminal weight P given."""
+    def text(solver: str) -> str:
+        return spec(RATE_COST, solver, steps=15).replace(f"  R: {matrix_text(R)}\n", "  R: 0\n  P: [2, 1, 0.5]\n")
+
+    P = np.diag([2.0, 1.0, 0.5])
+    x, v, U_ref = X0.copy(), U0.copy(), []
+    for _ in range(15):
+        H, g, Aeq, beq, Ain, bin_, d_cols = augmented_qp(A, B, Q, np.zeros((2, 2)), S_FULL, P, N, x, v, U_LB, U_UB,
+                                                         np.full(2, np.inf))
+        u = v + exact_qp(H, g, Aeq, beq, Ain, bin_)[d_cols[:2]]
+        U_ref.append(u)
+        x, v = A @ x + B @ u, u
+    # auto (the condensed QP here), the sparse QP by DAQP, the generated C solver (host build, double)
+    for solver, atol in (("", 1e-6), ("  solver: {name: daqp}\n", 1e-6), ("  solver: {name: generated}\n", 1e-5)):
+        p = problem_from_text(text(solver))
+        res = run_closed_loop(p)
+        assert res.success, solver
+        np.testing.assert_allclose(res.U, np.array(U_ref), atol=atol, err_msg=solver)
+        assert solver or "condensed" in res.infos[0].mode
+    assert np.isclose(np.abs(res.U[:, 1]), 0.6).any()  # a bound is met on the way
+
+
 def test_previous_input_in_deviations_and_reset():
     """u_ref != 0: the rate starts at model.u0 itself, not at u0 - u_ref; reset() starts there again."""
     text = spec(RATE_BOTH).replace("  Q: [2, 1, 0.5]", "  Q: [2, 1, 0.5]\n  u_ref: {u1: 0.3}\n  x_ref: {}")
@@ -377,6 +402,9 @@ BAD = [
     ("rate_hpipm.yaml", "13:18", "controller.solver.name: the QP solver hpipm takes stage-wise problems only"),
     ("rate_soft_zero_weight_daqp.yaml", "14:33", "controller.rate_bounds[0].soft: the QP solver daqp needs a "
                                                  "positive quadratic weight"),
+    ("r_zero_without_rate.yaml", "13:6", "controller.R: R must be positive definite, or positive semidefinite with "
+                                         "a rate_cost whose weight is positive definite over all inputs"),
+    ("r_zero_dare.yaml", "13:6", "controller.P: P: dare needs R positive definite", "give the terminal weight P"),
 ]
 
 

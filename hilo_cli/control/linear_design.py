@@ -58,11 +58,26 @@ def linear_about(model: DynamicModel, xr, ur, smap: SourceMap, kind: str = "disc
 
 
 def weights(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles):
+    """(Q, R). R must be positive definite, or, for linear MPC with a rate cost whose weight is positive
+    definite over all inputs, positive semidefinite (R: 0 is move suppression alone, as in DMC or do-mpc's rterm
+    without an input cost): the QP's Hessian in the inputs is positive definite either way."""
     Q = weight_matrix(ctrl.Q, model.nx, smap, ("controller", "Q"), files)
     R = weight_matrix(ctrl.R, model.nu, smap, ("controller", "R"), files)
-    if np.min(np.linalg.eigvalsh(R)) <= 0:
-        raise SpecError("R must be positive definite", smap.locate(("controller", "R")), "controller.R")
-    return Q, R
+    low = np.min(np.linalg.eigvalsh(R))
+    if low > 0 or (low >= -1e-12 * max(1.0, np.abs(R).max()) and rates_definite(ctrl, model, smap, files)):
+        return Q, R
+    rated = hasattr(ctrl, "rate_cost")
+    raise SpecError("R must be positive definite" + (", or positive semidefinite with a rate_cost whose weight is "
+                                                     "positive definite over all inputs" if rated else ""),
+                    smap.locate(("controller", "R")), "controller.R",
+                    hint="add a rate_cost on every input, or a positive weight on each input in R" if rated else None)
+
+
+def rates_definite(ctrl, model: DynamicModel, smap: SourceMap, files: DataFiles) -> bool:
+    """Whether the controller's rate cost weighs every input change: its matrix S positive definite."""
+    if not getattr(ctrl, "rate_cost", None):
+        return False
+    return bool(np.min(np.linalg.eigvalsh(build_rates(ctrl, model, smap, files).S)) > 0)
 
 
 def riccati_gain(A, B, Q, R, kind: str, smap: SourceMap):

@@ -90,6 +90,10 @@ def linear_mpc_data(problem: Problem) -> LinearMPCData:
     A, B, c = linear_about(model, xr, ur, smap, "discrete")
     Q, R = weights(ctrl, model, smap, files)
     if isinstance(ctrl.P, str):
+        if np.min(np.linalg.eigvalsh(R)) <= 0:  # semidefinite beside a rate cost (linear_design.weights)
+            raise SpecError("P: dare needs R positive definite; with this R the Riccati equation has no solution",
+                            smap.locate(("controller", "R")), "controller.P",
+                            hint="give the terminal weight P as weights (for example P: the diagonal of Q)")
         _, P = riccati_gain(A, B, Q, R, "discrete", smap)
     else:
         P = weight_matrix(ctrl.P, model.nx, smap, ("controller", "P"), files)
