@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 import hilo_cli.control.eliminated_sqp as eliminated_sqp
 import hilo_cli.control.solver_auto as solver_auto
 from hilo_cli.cli.app import app
-from hilo_cli.errors import SpecError
+from hilo_cli.errors import SpecError, ToolchainError
 from hilo_cli.loop.closed_loop import run_closed_loop
 from hilo_cli.loop.problem import load_problem
 
@@ -199,7 +199,8 @@ def test_auto_refuses_what_belongs_to_one_solver(setting, words):
 
 def test_c_too_large_to_wait_for_runs_uncompiled_under_auto_and_at_O0_when_pinned(monkeypatch):
     """The robot GP reference's step is 13.4 MB of C (its GP inlined at 51 stages), over 10 minutes of gcc -O3:
-    auto runs such a step uncompiled and says why; a pinned compile: true gets -O0 there. Held here with the
+    auto runs such a step uncompiled and says why (and an eliminated iteration over its limit: the robust batch
+    bioreactor's 8.5 MB took 62 s and 4.6 GB); a pinned compile: true gets -O0 there, or the compiler. Held here with the
     limits lowered to 0.1 MB on the bike (its step: ~1 MB, its eliminated iteration: ~3 MB)."""
     import hilo_cli.control.compiled_nmpc as compiled_nmpc
     import hilo_cli.control.nmpc as nmpc
@@ -217,6 +218,17 @@ def test_c_too_large_to_wait_for_runs_uncompiled_under_auto_and_at_O0_when_pinne
     assert colloc.mode.startswith("SQP uncompiled, collocation values eliminated (multiple shooting; states "
                                   "condensed, QPs by DAQP, by qrqp where it fails; not compiled: the iteration's C")
     assert built == []  # nothing went to the compiler
+    # auto with compile: true pinned lifts the iteration's limit: it goes to the compiler (which fails here, so
+    # the same iteration runs uncompiled and says why)
+    def refuse(*a, **k):
+        built.append(a[3])
+        raise ToolchainError("no compiler in this test")
+
+    monkeypatch.setattr(eliminated_sqp, "compile_library", refuse)
+    forced = nmpc.NMPC.from_problem(load_problem(PROBLEMS / "bike_setpoint.yaml", ["simulation.steps=100",
+                                                                                   "controller.solver.compile=true"]))
+    assert len(built) == 1 and "not compiled: compiling failed: no compiler in this test" in forced.mode
+    built.clear()
     # pinned (no limit of auto's): compiled at -O0 beyond SLOW_C_BYTES, the same loop as uncompiled
     monkeypatch.setattr(compiled_nmpc, "SLOW_C_BYTES", 100_000)
     monkeypatch.setattr(compiled_nmpc, "compile_library", lambda *a, **k: built.append(a[3]) or orig(*a, **k))
@@ -234,10 +246,10 @@ def test_an_elimination_that_cannot_be_built_falls_back_and_says_why(monkeypatch
     real = nmpc.EliminatedSQP
 
     def failing(compiled_too):
-        def build(tr, groups, tol, max_iter, compile_c):
+        def build(tr, groups, tol, max_iter, compile_c, **kw):
             if compile_c or compiled_too:
                 raise RuntimeError("boom\nsecond line")
-            return real(tr, groups, tol, max_iter, compile_c)
+            return real(tr, groups, tol, max_iter, compile_c, **kw)
         return build
 
     def mode(name, *over):

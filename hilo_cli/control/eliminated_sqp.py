@@ -45,9 +45,10 @@ QP_MAX_ITER = 200
 # above this many variables the linearization's C (one expanded expression) is compiled without optimization:
 # gcc -O3 took 347 s on the robust CSTR's (3026 variables), against 38 s with it at -O0 (15 ms a step against 13)
 PLAIN_LINEARIZATION = 1000
-# generated C beyond which the iteration is not compiled (auto runs it uncompiled): the robust CSTR's is 6.3 MB
-# (43 s with its per-function levels), the bike set point's 3.1 MB
-ESQP_C_BYTES = 12_000_000
+# generated C beyond which auto does not compile the iteration (it runs uncompiled; a pinned compile: true lifts
+# the limit): the robust CSTR's is 6.3 MB (43 s with its per-function levels), the bike set point's 3.1 MB; the
+# robust batch bioreactor's 8.5 MB took 62 s and 4.6 GB of gcc to save 12 ms a step (36 -> 24.5) of a 100-step run
+ESQP_C_BYTES = 7_000_000
 DENSE_FAILURES = 3  # DAQP failures in a row (not positive definite) after which qrqp's route runs alone
 DENSE_KKT = 1e-9  # the largest relative KKT error of DAQP's solution in the reduced QP taken as a solution
 DAQP_INCLUDE = str(Path(ca.__file__).parent / "include")  # CasADi's wheel ships DAQP's headers and library
@@ -118,7 +119,7 @@ class EliminatedSQP:
     """solve(w0, lam_x0, lam_g0, p) -> (w, lam_x, lam_g, f, ok, status, iterations): the converged point, or on
     failure the last accepted iterate (views of buffers the next solve overwrites)."""
 
-    def __init__(self, tr: Transcription, groups, tol: float, max_iter: int, compile_c: bool):
+    def __init__(self, tr: Transcription, groups, tol: float, max_iter: int, compile_c: bool, limited: bool = True):
         self.tol, self.max_iter = tol, max_iter
         nw, ng, npar = tr.nlp["x"].shape[0], tr.nlp["g"].shape[0], tr.nlp["p"].shape[0]
         # compiled, the condensed route links DAQP from CasADi's wheel; a wheel without it has no such route
@@ -132,7 +133,7 @@ class EliminatedSQP:
                     cg.add(fn)
                 cg.generate(tmp + os.sep)
                 source = Path(tmp, "hilo_esqp.c").read_text()
-            check_size(source, ESQP_C_BYTES, "the iteration")
+            check_size(source, ESQP_C_BYTES if limited else None, "the iteration")
             source = _optimized(source, {name: "HILO_O1" for name in STRAIGHT_LINE} |
                                 ({"hilo_lin": "HILO_NO_OPT"} if nw > PLAIN_LINEARIZATION else {}))
             flags, libs = (FLAGS + ("-I", DAQP_INCLUDE), (DAQP_LIBRARY, "-lm")) if dense is not None else \

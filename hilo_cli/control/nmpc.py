@@ -107,7 +107,8 @@ class NMPC(ControllerKind):
         es = None
         for compiled in (True, False) if plan.compile else (False,):  # uncompiled where compiling fails
             try:
-                es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, compiled)
+                es = EliminatedSQP(tr, groups, self.ctrl.solver.tol, plan.max_iter, compiled,
+                                   limited=self.ctrl.solver.compile is not True)
                 break
             except (ToolchainError, RuntimeError) as e:  # auto never fails for want of C: it runs uncompiled
                 plan = plan.not_compiled(solver_auto.why_uncompiled(e)) if compiled else \
