@@ -395,4 +395,3 @@ class NMPC(ControllerKind):
         """The inputs over the horizon (held after the control horizon), N x nu."""
         u = self.last_solution[self.tr.u_idx] * self.tr.w_scale[self.tr.u_idx]
         return np.vstack([u, np.repeat(u[-1:], self.tr.N - self.tr.Nc, axis=0)])
-
